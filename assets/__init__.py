@@ -1,0 +1,1 @@
+"""MJCF models and scenes shipped with mjx-skills."""

@@ -1,0 +1,3 @@
+"""mjx-skills: curriculum learning of agile quadruped skills on MuJoCo MJX."""
+
+__version__ = "0.1.0"

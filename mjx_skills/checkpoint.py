@@ -1,0 +1,113 @@
+"""Checkpoints of the whole training state, with orbax.
+
+A checkpoint holds the `TrainState` (network params, optimizer state, normaliser, env
+state, curriculum state, RNG, iteration) and a JSON record of the run config, so a resume
+continues exactly where the run stopped. Orbax writes each step into a temporary folder
+and renames it when complete, so a crash mid-write leaves the previous checkpoints intact.
+Restoring walks from the newest step back and skips any that cannot be read.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import pathlib
+from typing import Any
+
+import jax
+import numpy as np
+import orbax.checkpoint as ocp
+
+CHECKPOINT_DIR = "checkpoints"
+
+
+class CheckpointError(Exception):
+    """A checkpoint is missing, unreadable or belongs to another run."""
+
+
+@dataclasses.dataclass
+class Restored:
+    state: Any
+    meta: dict
+    step: int
+    skipped: list[str]  # "step N: why" for newer checkpoints that could not be used
+
+
+def _manager(run_dir: pathlib.Path, keep: int = 3) -> ocp.CheckpointManager:
+    options = ocp.CheckpointManagerOptions(
+        max_to_keep=keep, create=True, enable_async_checkpointing=False
+    )
+    return ocp.CheckpointManager(run_dir.absolute() / CHECKPOINT_DIR, options=options)
+
+
+def steps(run_dir: pathlib.Path) -> list[int]:
+    """Completed checkpoint steps in a run dir, oldest first."""
+    root = run_dir / CHECKPOINT_DIR
+    if not root.is_dir():
+        return []
+    return sorted(int(p.name) for p in root.iterdir() if p.name.isdigit() and p.is_dir())
+
+
+def save(run_dir: pathlib.Path, step: int, state: Any, meta: dict, keep: int = 3) -> None:
+    """Write `state` (fetched to host memory first) and `meta` as checkpoint `step`."""
+    host_state = jax.device_get(state)
+    manager = _manager(run_dir, keep)
+    manager.save(
+        step,
+        args=ocp.args.Composite(
+            state=ocp.args.PyTreeSave(host_state), meta=ocp.args.JsonSave(meta)
+        ),
+        force=True,
+    )
+    manager.wait_until_finished()
+    manager.close()
+
+
+def _restore_step(manager, step: int, template: Any) -> tuple[Any, dict]:
+    restore_args = jax.tree.map(lambda _: ocp.RestoreArgs(restore_type=np.ndarray), template)
+    restored = manager.restore(
+        step,
+        args=ocp.args.Composite(
+            state=ocp.args.PyTreeRestore(item=template, restore_args=restore_args),
+            meta=ocp.args.JsonRestore(),
+        ),
+    )
+    state, meta = restored.state, restored.meta
+    want = jax.tree.map(lambda x: (np.shape(x), np.asarray(x).dtype), template)
+    got = jax.tree.map(lambda x: (np.shape(x), np.asarray(x).dtype), state)
+    if jax.tree.structure(want) != jax.tree.structure(got) or want != got:
+        raise CheckpointError("its arrays do not match this config's shapes")
+    return state, meta
+
+
+def restore_latest(run_dir: pathlib.Path, template: Any, expect: dict | None = None) -> Restored:
+    """Restore the newest readable checkpoint whose meta matches `expect` (a subset).
+
+    `template` is a state of the right structure (host or device arrays). Raises
+    `CheckpointError` naming the folder and why when none can be used.
+    """
+    found = steps(run_dir)
+    if not found:
+        raise CheckpointError(f"no checkpoint in {run_dir / CHECKPOINT_DIR}")
+    template = jax.device_get(template)
+    manager = _manager(run_dir)
+    skipped: list[str] = []
+    try:
+        for step in reversed(found):
+            where = run_dir / CHECKPOINT_DIR / str(step)
+            try:
+                state, meta = _restore_step(manager, step, template)
+            except Exception as e:  # noqa: BLE001  (orbax raises many kinds on bad files)
+                reason = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
+                skipped.append(f"{where}: unreadable ({reason[:160]})")
+                continue
+            mismatch = [
+                f"{k}={meta.get(k)!r}, expected {v!r}"
+                for k, v in (expect or {}).items()
+                if meta.get(k) != v
+            ]
+            if mismatch:
+                raise CheckpointError(f"{where} is from another run: {'; '.join(mismatch)}")
+            return Restored(state=state, meta=meta, step=step, skipped=skipped)
+    finally:
+        manager.close()
+    raise CheckpointError("no readable checkpoint: " + "; ".join(skipped))

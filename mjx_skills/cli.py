@@ -1,0 +1,213 @@
+"""`mjx-skills`: the command line.
+
+    mjx-skills train TASK [--preset cpu|gpu|tiny] [--num-envs N] [--steps N] ...
+    mjx-skills train --resume RUN_DIR [--steps N]
+    mjx-skills tasks [--json]
+
+Bad input gets one line on stderr and exit code 2, never a traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import pathlib
+import sys
+import time
+
+EXIT_USAGE = 2
+
+
+class UsageError(Exception):
+    """Bad input from the user: reported as one line, exit 2."""
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str):  # one line instead of usage + message
+        raise UsageError(message)
+
+
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}")
+    return value
+
+
+def _nonneg_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {text!r}") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {text!r}")
+    return value
+
+
+def _finite_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+    if value != value or value in (float("inf"), float("-inf")):
+        raise argparse.ArgumentTypeError(f"expected a finite number, got {text!r}")
+    return value
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog="mjx-skills", description=__doc__.splitlines()[0])
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+
+    t = sub.add_parser("train", help="train a task (or continue a run with --resume)")
+    t.add_argument("task", nargs="?", help="task name (see `mjx-skills tasks`)")
+    t.add_argument(
+        "--preset", choices=("cpu", "gpu", "tiny"), help="defaults: cpu or gpu by device"
+    )
+    t.add_argument("--num-envs", type=_positive_int, dest="num_envs")
+    t.add_argument("--steps", type=_positive_int, help="total env steps")
+    t.add_argument("--obs", choices=("full", "reduced"))
+    t.add_argument("--net", help="small (128x128), large (256x256) or sizes like 512,256")
+    t.add_argument("--seed", type=_nonneg_int)
+    t.add_argument("--run-dir", type=pathlib.Path, dest="run_dir")
+    t.add_argument("--resume", type=pathlib.Path, metavar="RUN_DIR", help="continue this run")
+    t.add_argument("--impl", choices=("jax", "warp"), help="MJX implementation")
+    t.add_argument("--unroll-length", type=_positive_int, dest="unroll_length")
+    t.add_argument("--minibatches", type=_positive_int)
+    t.add_argument("--epochs", type=_positive_int)
+    t.add_argument("--learning-rate", type=_finite_float, dest="learning_rate")
+    t.add_argument("--eval-every", type=_nonneg_int, dest="eval_every", help="iterations")
+    t.add_argument("--checkpoint-every", type=_positive_int, dest="checkpoint_every")
+    t.add_argument("--filter-cutoff", type=_finite_float, dest="filter_cutoff", help="Hz, < 7.5")
+    t.add_argument("--mu-init", type=_finite_float, dest="mu_init", help="starting mu in [0, 1]")
+    t.add_argument("--devices", type=_positive_int, help="use the first N local devices")
+    t.add_argument("--quiet", action="store_true", help="no progress display")
+
+    k = sub.add_parser("tasks", help="list the tasks")
+    k.add_argument("--json", action="store_true", help="machine-readable list")
+    return parser
+
+
+def cmd_tasks(args) -> int:
+    from mjx_skills.tasks import TASKS
+
+    summaries = [t.summary() for t in TASKS.values()]
+    if args.json:
+        print(json.dumps(summaries, indent=2))
+    else:
+        for s in summaries:
+            print(f"{s['name']:<14} {s['description']}\n{'':<14} curriculum: {s['curriculum']}")
+    return 0
+
+
+def _train_config(args):
+    """The config a `train` command asks for: preset (or saved run) plus overrides."""
+    import jax
+
+    from mjx_skills.config import PRESETS, override
+    from mjx_skills.tasks import get_task
+    from mjx_skills.train import load_run_config
+
+    overrides = {
+        "ppo.num_envs": args.num_envs,
+        "ppo.unroll_length": args.unroll_length,
+        "ppo.num_minibatches": args.minibatches,
+        "ppo.num_epochs": args.epochs,
+        "ppo.learning_rate": args.learning_rate,
+        "ppo.network": args.net,
+        "env.obs": args.obs,
+        "env.impl": args.impl,
+        "env.filter_cutoff_hz": args.filter_cutoff,
+        "total_steps": args.steps,
+        "seed": args.seed,
+        "eval_every": args.eval_every,
+        "checkpoint_every": args.checkpoint_every,
+        "mu_init": args.mu_init,
+    }
+    if args.resume is not None:
+        config = load_run_config(args.resume)
+        if args.task and args.task != config.task:
+            raise UsageError(f"{args.resume} is a {config.task!r} run, not {args.task!r}")
+        changed = {k: v for k, v in overrides.items() if v is not None}
+        allowed = {"total_steps", "eval_every", "checkpoint_every"}
+        if set(changed) - allowed:
+            names = ", ".join(sorted(set(changed) - allowed))
+            raise UsageError(f"--resume continues the saved config; cannot change {names}")
+        return override(config, **changed)
+    if not args.task:
+        raise UsageError("train needs a TASK (see `mjx-skills tasks`) or --resume RUN_DIR")
+    get_task(args.task)  # unknown task -> ValueError
+    preset = args.preset or ("cpu" if jax.default_backend() == "cpu" else "gpu")
+    return override(PRESETS[preset], task=args.task, **overrides)
+
+
+def cmd_train(args) -> int:
+    import jax
+
+    from mjx_skills.progress import Progress
+    from mjx_skills.train import train
+
+    devices = jax.local_devices()
+    if args.devices:
+        if args.devices > len(devices):
+            raise UsageError(f"--devices {args.devices}: only {len(devices)} local devices")
+        devices = devices[: args.devices]
+    try:
+        config = _train_config(args)
+        config.validate(len(devices))
+    except ValueError as e:  # config values out of range, unknown task or network
+        raise UsageError(str(e)) from None
+    if config.env.impl == "warp":
+        raise UsageError("impl=warp is not available yet in this version; use --impl jax")
+    run_dir = (
+        args.resume
+        or args.run_dir
+        or pathlib.Path("runs") / (f"{config.task}-{time.strftime('%Y%m%d-%H%M%S')}")
+    )
+    print(
+        f"training {config.task} on {len(devices)} {devices[0].platform} device(s): "
+        f"{config.ppo.num_envs} envs, {config.total_steps:,} env steps -> {run_dir}",
+        flush=True,
+    )
+    with Progress(enabled=not args.quiet) as progress:
+        row = train(
+            config,
+            run_dir,
+            resume=args.resume is not None,
+            devices=devices,
+            reporter=progress.update,
+            say=progress.say,
+        )
+    if not row:
+        print(f"{run_dir} has already reached {config.total_steps:,} steps; pass --steps to extend")
+        return 0
+    ev = row.get("eval/success_rate")
+    print(
+        f"done: {row['env_steps']:,} env steps, mu {row['mu']:.2f} "
+        f"({row['curriculum_value']:.3g}), eval success {ev if ev is None else f'{ev:.0%}'}; "
+        f"artifacts in {run_dir}"
+    )
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    try:
+        args = parser.parse_args(argv)
+        return {"train": cmd_train, "tasks": cmd_tasks}[args.command](args)
+    except SystemExit as e:  # --help
+        return int(e.code or 0)
+    except Exception as e:  # noqa: BLE001
+        from mjx_skills.checkpoint import CheckpointError
+        from mjx_skills.train import RunDirError
+
+        if isinstance(e, (UsageError, CheckpointError, RunDirError)):
+            print(f"mjx-skills: error: {e}", file=sys.stderr)
+            return EXIT_USAGE
+        raise
+
+
+if __name__ == "__main__":
+    sys.exit(main())

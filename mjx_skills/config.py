@@ -1,0 +1,106 @@
+"""The run configuration: one frozen dataclass per concern, presets, and (de)serialisation.
+
+A run is described by `TrainConfig` (what to train, for how long, how often to evaluate
+and checkpoint) holding a `PPOConfig` and an `EnvConfig`. Presets are the defaults for a
+device: `cpu` finishes in minutes on two cores, `gpu` is the full configuration. CLI
+flags override single fields on top of a preset.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import Any
+
+from mjx_skills.env import EnvConfig
+from mjx_skills.ppo import PPOConfig
+
+
+@dataclasses.dataclass(frozen=True)
+class TrainConfig:
+    task: str = "locomotion"
+    total_steps: int = 200_000_000  # env (control) steps
+    seed: int = 0
+    eval_every: int = 25  # iterations between evaluations (0: only at the end)
+    eval_envs: int = 256
+    checkpoint_every: int = 50  # iterations between checkpoints (and at the end)
+    keep_checkpoints: int = 3
+    mu_init: float = 0.0
+    ppo: PPOConfig = PPOConfig()
+    env: EnvConfig = EnvConfig()
+
+    @property
+    def iterations(self) -> int:
+        return max(1, math.ceil(self.total_steps / self.ppo.env_steps_per_iteration))
+
+    def validate(self, num_devices: int = 1) -> None:
+        if self.total_steps < 1:
+            raise ValueError(f"steps must be >= 1, got {self.total_steps}")
+        if self.eval_every < 0 or self.checkpoint_every < 1 or self.keep_checkpoints < 1:
+            raise ValueError("eval_every must be >= 0, checkpoint_every and keep >= 1")
+        if self.eval_envs < 1:
+            raise ValueError(f"eval_envs must be >= 1, got {self.eval_envs}")
+        if not 0.0 <= self.mu_init <= 1.0:
+            raise ValueError(f"mu_init must be in [0, 1], got {self.mu_init}")
+        if not 0 <= self.seed < 2**31:
+            raise ValueError(f"seed must be in [0, 2^31), got {self.seed}")
+        self.ppo.validate(num_devices)
+        self.env.validate()
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> TrainConfig:
+        d = dict(d)
+        ppo = PPOConfig(**d.pop("ppo", {}))
+        env = EnvConfig(**d.pop("env", {}))
+        return cls(**d, ppo=ppo, env=env)
+
+
+PRESETS: dict[str, TrainConfig] = {
+    # Two CPU cores: 64 envs, ~0.4 M env steps; compiles in about a minute, runs in minutes.
+    "cpu": TrainConfig(
+        total_steps=327_680,
+        eval_every=10,
+        eval_envs=16,
+        checkpoint_every=10,
+        ppo=PPOConfig(num_envs=64, unroll_length=32, num_minibatches=4, num_epochs=4),
+    ),
+    # One GPU: the full configuration.
+    "gpu": TrainConfig(
+        total_steps=200_000_000,
+        eval_every=25,
+        eval_envs=256,
+        checkpoint_every=50,
+        ppo=PPOConfig(num_envs=8192, unroll_length=20, num_minibatches=32, num_epochs=4),
+    ),
+    # A few seconds of training for smoke tests.
+    "tiny": TrainConfig(
+        total_steps=2_048,
+        eval_every=2,
+        eval_envs=4,
+        checkpoint_every=2,
+        ppo=PPOConfig(num_envs=16, unroll_length=16, num_minibatches=2, num_epochs=2),
+    ),
+}
+
+
+def override(config: TrainConfig, **fields: Any) -> TrainConfig:
+    """Replace fields by name; `ppo.x` / `env.x` names reach the nested configs. None skips."""
+    top, ppo, env = {}, {}, {}
+    for name, value in fields.items():
+        if value is None:
+            continue
+        group, _, field = name.rpartition(".")
+        target = {"": top, "ppo": ppo, "env": env}.get(group)
+        owner = {"": config, "ppo": config.ppo, "env": config.env}.get(group)
+        if target is None or not hasattr(owner, field):
+            raise ValueError(f"unknown config field {name!r}")
+        target[field] = value
+    return dataclasses.replace(
+        config,
+        **top,
+        ppo=dataclasses.replace(config.ppo, **ppo),
+        env=dataclasses.replace(config.env, **env),
+    )

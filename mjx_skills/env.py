@@ -1,0 +1,320 @@
+"""The physics env: one MJX quadruped with a task plugged in, pure `reset` and `step`.
+
+`reset` and `step` act on one env; the trainer `vmap`s them and scans over time with the
+batch axis inside the scan (the layout that runs at the physics ceiling). Physics runs at
+400 Hz, the policy at 100 Hz: each control step is `substeps` MJX steps.
+
+An action is an offset from the home pose, scaled and clipped to the joint ranges, then
+smoothed by a second-order Butterworth low-pass filter (the paper's jerk filter) whose
+state lives in the env state. Episodes end on the task's termination (with its penalty),
+on time-out, or when the physics diverges (NaN or runaway velocity): that env is reset
+and the event counted, and its transition is marked truncated with a zero reward, so no
+NaN reaches the optimizer. Finished envs are reset in place (auto-reset); the episode's
+task parameters are taken from the curriculum at its start.
+
+The env state keeps only the physics state that `mjx.step` needs (qpos, qvel, warm
+start, mocap poses), not a whole `mjx.Data`: a small scan carry and a small checkpoint,
+and everything else is recomputed by the next step's forward pass anyway.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import importlib.resources
+
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+from flax import struct
+from mujoco import mjx
+
+from mjx_skills.robot import GO1, RobotIndex, RobotSpec, RobotState, robot_state
+from mjx_skills.task import Memory, Params, Task
+
+CONTROL_DT = 0.01
+OBS_VARIANTS = ("full", "reduced")
+
+
+@dataclasses.dataclass(frozen=True)
+class EnvConfig:
+    substeps: int = 4  # physics steps per control step: 400 Hz / 100 Hz
+    action_scale: float = 0.3  # rad of joint-target offset per unit of action
+    filter_cutoff_hz: float = 5.0  # low-pass on joint targets; the paper keeps it < 7.5 Hz
+    obs: str = "full"  # "full" or "reduced" (no global trunk position)
+    init_joint_noise: float = 0.05  # rad, uniform, on the home pose at reset
+    init_vel_noise: float = 0.05  # m/s and rad/s, uniform, at reset
+    max_speed: float = 100.0  # |qvel| beyond this counts as diverged physics
+    impl: str = "jax"  # MJX implementation
+
+    def validate(self) -> None:
+        if self.substeps < 1:
+            raise ValueError(f"substeps must be >= 1, got {self.substeps}")
+        if not 0.0 < self.filter_cutoff_hz < 7.5:
+            raise ValueError(f"filter cutoff must be in (0, 7.5) Hz, got {self.filter_cutoff_hz}")
+        if self.obs not in OBS_VARIANTS:
+            raise ValueError(f"obs must be one of {OBS_VARIANTS}, got {self.obs!r}")
+        if not self.action_scale > 0.0:
+            raise ValueError(f"action scale must be > 0, got {self.action_scale}")
+        if self.impl not in ("jax", "warp"):
+            raise ValueError(f"impl must be 'jax' or 'warp', got {self.impl!r}")
+
+
+# --- low-pass filter -------------------------------------------------------------------
+
+
+def butterworth2(cutoff_hz: float, sample_hz: float) -> tuple[np.ndarray, np.ndarray]:
+    """Second-order Butterworth low-pass (bilinear transform): b[3], a[3] with a[0] = 1."""
+    k = np.tan(np.pi * cutoff_hz / sample_hz)
+    norm = 1.0 + np.sqrt(2.0) * k + k * k
+    b = np.array([k * k, 2 * k * k, k * k]) / norm
+    a = np.array([1.0, 2 * (k * k - 1.0), 1.0 - np.sqrt(2.0) * k + k * k]) / np.array(
+        [1.0, norm, norm]
+    )
+    return b.astype(np.float32), a.astype(np.float32)
+
+
+def filter_rest_state(b: np.ndarray, a: np.ndarray, x: jax.Array) -> jax.Array:
+    """Filter state [2, n] (direct form II transposed) at rest with constant input `x`."""
+    return jnp.stack([(1.0 - b[0]) * x, (b[2] - a[2]) * x])
+
+
+def filter_step(
+    b: np.ndarray, a: np.ndarray, z: jax.Array, x: jax.Array
+) -> tuple[jax.Array, jax.Array]:
+    """One sample through the filter: returns (new state, output)."""
+    y = b[0] * x + z[0]
+    z0 = b[1] * x - a[1] * y + z[1]
+    z1 = b[2] * x - a[2] * y
+    return jnp.stack([z0, z1]), y
+
+
+# --- observation -----------------------------------------------------------------------
+
+
+def observation_layout(variant: str, command_size: int) -> list[tuple[str, int]]:
+    """Named slices of the observation vector, in order."""
+    parts = [("gravity", 3), ("joint_pos", 12), ("joint_vel", 12)]
+    if variant == "full":
+        parts.append(("trunk_pos", 3))
+    parts += [("trunk_lin_vel", 3), ("trunk_ang_vel", 3), ("last_action", 12)]
+    if command_size:
+        parts.append(("command", command_size))
+    return parts
+
+
+def observe(
+    robot: RobotState,
+    home_joints: jax.Array,
+    last_action: jax.Array,
+    command: jax.Array,
+    variant: str,
+) -> jax.Array:
+    parts = [robot.gravity, robot.joint_pos - home_joints, robot.joint_vel]
+    if variant == "full":
+        parts.append(robot.trunk_pos)
+    parts += [robot.trunk_lin_vel_local, robot.trunk_ang_vel, last_action, command]
+    return jnp.concatenate(parts)
+
+
+# --- state -----------------------------------------------------------------------------
+
+
+@struct.dataclass
+class PhysicsState:
+    """The part of `mjx.Data` that carries over between steps."""
+
+    qpos: jax.Array
+    qvel: jax.Array
+    qacc_warmstart: jax.Array
+    mocap_pos: jax.Array | None  # None in scenes without mocap bodies
+    mocap_quat: jax.Array | None
+
+
+@struct.dataclass
+class EnvState:
+    physics: PhysicsState
+    obs: jax.Array
+    filter: jax.Array  # [2, 12] low-pass filter state
+    last_action: jax.Array  # [12]
+    params: Params  # the task parameters of this episode
+    memory: Memory  # the task's per-episode memory
+    steps: jax.Array  # int32 control steps into the episode
+    episode_return: jax.Array
+    key: jax.Array
+
+
+@struct.dataclass
+class StepOutput:
+    """What one control step reports beside the new state (per env)."""
+
+    reward: jax.Array
+    terminated: jax.Array  # the task ended the episode (no bootstrap)
+    truncated: jax.Array  # time-out or diverged physics (bootstrap masked)
+    diverged: jax.Array  # the physics turned NaN / ran away; env reset
+    done: jax.Array
+    episode_return: jax.Array  # of the episode that ended here (valid where done)
+    episode_length: jax.Array
+    success: jax.Array  # of the episode that ended here (valid where done)
+    terms: dict  # weighted reward terms
+
+
+# --- env -------------------------------------------------------------------------------
+
+
+def load_model(scene: str) -> mujoco.MjModel:
+    """Load a scene shipped in mjx_skills/assets (or any MJCF path)."""
+    path = importlib.resources.files("mjx_skills.assets") / scene
+    if not path.is_file():
+        path = scene
+    return mujoco.MjModel.from_xml_path(str(path))
+
+
+class Env:
+    """A quadruped env for one task. Static after construction; `reset`/`step` are pure."""
+
+    def __init__(self, task: Task, config: EnvConfig = EnvConfig(), robot: RobotSpec = GO1):
+        config.validate()
+        self.task, self.config = task, config
+        self.mj_model = load_model(task.scene)
+        if abs(self.mj_model.opt.timestep * config.substeps - CONTROL_DT) > 1e-9:
+            raise ValueError(
+                f"timestep {self.mj_model.opt.timestep} x {config.substeps} substeps is not "
+                f"the {CONTROL_DT} s control period"
+            )
+        self.index = RobotIndex.resolve(self.mj_model, robot)
+        self.model = mjx.put_model(self.mj_model, impl=config.impl)
+        self._data_template = mjx.make_data(self.model)
+        self._b, self._a = butterworth2(config.filter_cutoff_hz, 1.0 / CONTROL_DT)
+        self.command_size = int(np.size(task.command(task.params(jnp.zeros(())))))
+        self.action_size = len(self.index.qpos_joints)
+        self.observation_size = sum(n for _, n in self.layout)
+
+    @functools.cached_property
+    def layout(self) -> list[tuple[str, int]]:
+        return observation_layout(self.config.obs, self.command_size)
+
+    @property
+    def dt(self) -> float:
+        return CONTROL_DT
+
+    # -- pieces
+
+    def _home_joints(self) -> jax.Array:
+        return jnp.asarray(self.index.home_qpos[self.index.qpos_joints])
+
+    def _observe(self, robot: RobotState, last_action: jax.Array, params: Params) -> jax.Array:
+        return observe(
+            robot, self._home_joints(), last_action, self.task.command(params), self.config.obs
+        )
+
+    def joint_targets(self, action: jax.Array) -> jax.Array:
+        """Action in [-1, 1] -> joint position targets, within the joint ranges."""
+        action = jnp.clip(action, -1.0, 1.0)
+        target = self._home_joints() + self.config.action_scale * action
+        return jnp.clip(target, self.index.joint_low, self.index.joint_high)
+
+    # -- API
+
+    def reset(self, key: jax.Array, params: Params) -> EnvState:
+        """A new episode near the home pose. Needs no forward pass (see `robot_state`)."""
+        key, kq, kv = jax.random.split(key, 3)
+        c, idx = self.config, self.index
+        qpos = jnp.asarray(idx.home_qpos)
+        noise = jax.random.uniform(kq, (self.action_size,), minval=-1.0, maxval=1.0)
+        qpos = qpos.at[idx.qpos_joints].add(c.init_joint_noise * noise)
+        qvel = c.init_vel_noise * jax.random.uniform(
+            kv, (self.mj_model.nv,), minval=-1.0, maxval=1.0
+        )
+        physics = PhysicsState(
+            qpos=qpos,
+            qvel=qvel,
+            qacc_warmstart=jnp.zeros(self.mj_model.nv),
+            mocap_pos=self._data_template.mocap_pos if self.mj_model.nmocap else None,
+            mocap_quat=self._data_template.mocap_quat if self.mj_model.nmocap else None,
+        )
+        robot = robot_state(idx, qpos, qvel, jnp.zeros(self.action_size))
+        last_action = jnp.zeros(self.action_size)
+        return EnvState(
+            physics=physics,
+            obs=self._observe(robot, last_action, params),
+            filter=filter_rest_state(self._b, self._a, qpos[idx.qpos_joints]),
+            last_action=last_action,
+            params=params,
+            memory=self.task.init_memory(),
+            steps=jnp.zeros((), jnp.int32),
+            episode_return=jnp.zeros(()),
+            key=key,
+        )
+
+    def physics_step(
+        self, physics: PhysicsState, ctrl: jax.Array
+    ) -> tuple[PhysicsState, jax.Array]:
+        """`substeps` MJX steps at fixed ctrl; returns the new state and actuator forces."""
+        data = self._data_template.replace(
+            qpos=physics.qpos, qvel=physics.qvel, qacc_warmstart=physics.qacc_warmstart, ctrl=ctrl
+        )
+        if physics.mocap_pos is not None:
+            data = data.replace(mocap_pos=physics.mocap_pos, mocap_quat=physics.mocap_quat)
+        data = jax.lax.fori_loop(
+            0, self.config.substeps, lambda _, d: mjx.step(self.model, d), data
+        )
+        new = physics.replace(qpos=data.qpos, qvel=data.qvel, qacc_warmstart=data.qacc_warmstart)
+        return new, data.actuator_force
+
+    def step(
+        self, state: EnvState, action: jax.Array, params: Params
+    ) -> tuple[EnvState, StepOutput]:
+        """One control step; `params` are the curriculum's current task parameters, used
+        by the episode that starts here if this one ends."""
+        task, idx = self.task, self.index
+        action = jnp.clip(action, -1.0, 1.0)
+        filt, ctrl = filter_step(self._b, self._a, state.filter, self.joint_targets(action))
+        physics, torque = self.physics_step(state.physics, ctrl)
+
+        diverged = ~(
+            jnp.all(jnp.isfinite(physics.qpos))
+            & jnp.all(jnp.isfinite(physics.qvel))
+            & jnp.all(jnp.abs(physics.qvel) < self.config.max_speed)
+        )
+        # Keep NaNs out of everything computed below; the env is reset anyway.
+        safe = jax.tree.map(lambda new, old: jnp.where(diverged, old, new), physics, state.physics)
+        robot = robot_state(idx, safe.qpos, safe.qvel, jnp.where(diverged, 0.0, torque))
+
+        p = state.params
+        reward, terms = task.reward(robot, action, state.last_action, p)
+        terminated = task.terminated(robot, p) & ~diverged
+        reward = jnp.where(diverged, 0.0, reward - terminated * p.termination_penalty)
+        memory = task.update_memory(state.memory, robot, p)
+        steps = state.steps + 1
+        truncated = (steps >= task.episode_length) | diverged
+        done = terminated | truncated
+        episode_return = state.episode_return + reward
+
+        key, reset_key = jax.random.split(state.key)
+        continued = EnvState(
+            physics=safe,
+            obs=self._observe(robot, action, p),
+            filter=filt,
+            last_action=action,
+            params=p,
+            memory=memory,
+            steps=steps,
+            episode_return=episode_return,
+            key=key,
+        )
+        fresh = self.reset(reset_key, params)
+        new_state = jax.tree.map(lambda f, c: jnp.where(done, f, c), fresh, continued)
+        out = StepOutput(
+            reward=reward,
+            terminated=terminated,
+            truncated=truncated & ~terminated,
+            diverged=diverged,
+            done=done,
+            episode_return=episode_return,
+            episode_length=steps,
+            success=task.success(memory, robot, p, terminated) & ~diverged,
+            terms=terms,
+        )
+        return new_state, out

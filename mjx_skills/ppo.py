@@ -1,0 +1,372 @@
+"""PPO built from brax's parts, as one jitted training iteration.
+
+`make_iteration` returns `iteration(train_state) -> (train_state, metrics)`, which does a
+whole PPO iteration on the device: roll out every env for `unroll_length` control steps,
+update the observation normaliser, let the curriculum decide on the episodes that
+finished, then run the SGD epochs. It is data-parallel over the devices of a mesh: envs
+are split along axis "d", gradients, normaliser statistics and curriculum statistics are
+reduced across it, so every device holds the same parameters and the same mu.
+
+From brax we take `ppo.losses.compute_ppo_loss` (GAE + clipped objective),
+`ppo.networks` (policy/value MLPs and the inference fn) and `acme.running_statistics`
+(observation normalisation); not `ppo.train` (DESIGN.md says why).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+
+import jax
+import jax.numpy as jnp
+import optax
+from brax.training import types as brax_types
+from brax.training.acme import running_statistics
+from brax.training.agents.ppo import losses as ppo_losses
+from brax.training.agents.ppo import networks as ppo_networks
+from flax import struct
+from jax.sharding import Mesh
+from jax.sharding import PartitionSpec as P
+
+from mjx_skills.curricula import threshold
+from mjx_skills.env import Env, EnvState, StepOutput
+
+AXIS = "d"  # the mesh axis envs are split along
+NETWORKS = {"small": (128, 128), "large": (256, 256)}
+
+
+@dataclasses.dataclass(frozen=True)
+class PPOConfig:
+    num_envs: int = 8192
+    unroll_length: int = 20
+    num_minibatches: int = 32
+    num_epochs: int = 4
+    learning_rate: float = 3e-4
+    entropy_cost: float = 1e-2
+    discount: float = 0.97
+    gae_lambda: float = 0.95
+    clipping_epsilon: float = 0.2
+    max_grad_norm: float = 1.0
+    reward_scaling: float = 1.0
+    network: str = "small"  # "small" (128x128), "large" (256x256) or sizes like "512,256"
+    normalize_observations: bool = True
+
+    @property
+    def hidden_layers(self) -> tuple[int, ...]:
+        if self.network in NETWORKS:
+            return NETWORKS[self.network]
+        try:
+            sizes = tuple(int(s) for s in self.network.split(","))
+        except ValueError:
+            sizes = ()
+        if not sizes or min(sizes) < 1:
+            raise ValueError(
+                f"network must be 'small', 'large' or layer sizes like '256,128', "
+                f"got {self.network!r}"
+            )
+        return sizes
+
+    @property
+    def env_steps_per_iteration(self) -> int:
+        return self.num_envs * self.unroll_length
+
+    def validate(self, num_devices: int = 1) -> None:
+        positive = ("num_envs", "unroll_length", "num_minibatches", "num_epochs")
+        for name in positive:
+            if getattr(self, name) < 1:
+                raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
+        if self.num_envs % num_devices:
+            raise ValueError(
+                f"num_envs {self.num_envs} must divide evenly over {num_devices} devices"
+            )
+        if (self.num_envs // num_devices) % self.num_minibatches:
+            raise ValueError(
+                f"num_envs per device ({self.num_envs // num_devices}) must be divisible "
+                f"by num_minibatches ({self.num_minibatches})"
+            )
+        for name in ("learning_rate", "discount", "gae_lambda", "clipping_epsilon"):
+            v = getattr(self, name)
+            if not 0.0 < v <= 1.0:
+                raise ValueError(f"{name} must be in (0, 1], got {v}")
+        if not (self.entropy_cost >= 0.0 and self.max_grad_norm > 0.0 and self.reward_scaling > 0):
+            raise ValueError("entropy_cost must be >= 0, max_grad_norm and reward_scaling > 0")
+        self.hidden_layers  # noqa: B018  (raises on a bad network spec)
+
+
+@struct.dataclass
+class TrainState:
+    params: ppo_losses.PPONetworkParams
+    opt_state: optax.OptState
+    normalizer: running_statistics.RunningStatisticsState
+    env_state: EnvState  # [num_envs, ...], split over the devices
+    curriculum: threshold.CurriculumState
+    key: jax.Array
+    iteration: jax.Array  # int32: finished iterations
+
+
+def make_networks(env: Env, cfg: PPOConfig) -> ppo_networks.PPONetworks:
+    normalize = (
+        running_statistics.normalize
+        if cfg.normalize_observations
+        else brax_types.identity_observation_preprocessor
+    )
+    return ppo_networks.make_ppo_networks(
+        env.observation_size,
+        env.action_size,
+        preprocess_observations_fn=normalize,
+        policy_hidden_layer_sizes=cfg.hidden_layers,
+        value_hidden_layer_sizes=cfg.hidden_layers,
+    )
+
+
+def make_optimizer(cfg: PPOConfig) -> optax.GradientTransformation:
+    return optax.chain(optax.clip_by_global_norm(cfg.max_grad_norm), optax.adam(cfg.learning_rate))
+
+
+def make_mesh(devices=None) -> Mesh:
+    import numpy as np
+
+    return Mesh(np.array(devices if devices is not None else jax.local_devices()), (AXIS,))
+
+
+def state_specs(state: TrainState) -> TrainState:
+    """Partition specs: env state split along the envs, everything else replicated."""
+    return TrainState(
+        params=P(),
+        opt_state=P(),
+        normalizer=P(),
+        env_state=P(AXIS),
+        curriculum=P(),
+        key=P(),
+        iteration=P(),
+    )
+
+
+def batched_params(task, mu: jax.Array, n: int):
+    """Task parameters for `n` envs from a scalar or per-env mu."""
+    return jax.vmap(task.params)(jnp.broadcast_to(mu, (n,)))
+
+
+def init_train_state(
+    env: Env, networks, optimizer, cfg: PPOConfig, curriculum, key: jax.Array
+) -> TrainState:
+    """A fresh training state (unsharded; see `shard_state`)."""
+    key, k_policy, k_value, k_env = jax.random.split(key, 4)
+    params = ppo_losses.PPONetworkParams(
+        policy=networks.policy_network.init(k_policy),
+        value=networks.value_network.init(k_value),
+    )
+    task_params = batched_params(env.task, curriculum.mu, cfg.num_envs)
+    env_state = jax.vmap(env.reset)(jax.random.split(k_env, cfg.num_envs), task_params)
+    return TrainState(
+        params=params,
+        opt_state=optimizer.init(params),
+        normalizer=running_statistics.init_state(
+            jax.ShapeDtypeStruct((env.observation_size,), jnp.float32)
+        ),
+        env_state=env_state,
+        curriculum=curriculum,
+        key=key,
+        iteration=jnp.zeros((), jnp.int32),
+    )
+
+
+def shard_state(state: TrainState, mesh: Mesh) -> TrainState:
+    """Place a host or device state on the mesh: envs split, the rest replicated."""
+    shardings = jax.tree.map(
+        lambda spec: jax.sharding.NamedSharding(mesh, spec),
+        state_specs(state),
+        is_leaf=lambda x: isinstance(x, P),
+    )
+    return jax.tree.map(
+        lambda sharding, sub: jax.tree.map(lambda x: jax.device_put(x, sharding), sub),
+        shardings,
+        state,
+        is_leaf=lambda x: isinstance(x, jax.sharding.NamedSharding),
+    )
+
+
+def rollout(
+    env: Env, policy, env_state: EnvState, task_params, key: jax.Array, length: int
+) -> tuple[EnvState, brax_types.Transition, StepOutput]:
+    """Scan `length` control steps over the batched env (batch axis inside the scan).
+
+    Returns the final state, the transitions and the step outputs, both time-major [T, B].
+    """
+
+    def one_step(state: EnvState, key: jax.Array):
+        action, policy_extras = policy(state.obs, key)
+        next_state, out = jax.vmap(env.step)(state, action, task_params)
+        transition = brax_types.Transition(
+            observation=state.obs,
+            action=action,
+            reward=out.reward,
+            discount=1.0 - out.terminated.astype(jnp.float32),
+            next_observation=next_state.obs,
+            extras={
+                "policy_extras": policy_extras,
+                "state_extras": {"truncation": out.truncated.astype(jnp.float32)},
+            },
+        )
+        return next_state, (transition, out)
+
+    env_state, (transitions, outs) = jax.lax.scan(
+        one_step, env_state, jax.random.split(key, length)
+    )
+    return env_state, transitions, outs
+
+
+def episode_totals(outs: StepOutput) -> dict[str, jax.Array]:
+    """Sums over the episodes that finished in a rollout (to be psum'd across devices)."""
+    done = outs.done.astype(jnp.float32)
+    return {
+        "episodes": done.sum(),
+        "return_sum": (done * outs.episode_return).sum(),
+        "success_sum": (done * outs.success).sum(),
+        "length_sum": (done * outs.episode_length).sum(),
+        "terminated": outs.terminated.astype(jnp.float32).sum(),
+        "diverged": outs.diverged.astype(jnp.float32).sum(),
+    }
+
+
+def sgd(loss_fn, optimizer, params, opt_state, normalizer, data, key, cfg: PPOConfig):
+    """`num_epochs` passes over `data` ([B, T] batch-major), in `num_minibatches` of envs."""
+
+    def minibatch_step(carry, minibatch):
+        params, opt_state, key = carry
+        key, k_loss = jax.random.split(key)
+        (_, metrics), grads = jax.value_and_grad(loss_fn, has_aux=True)(
+            params, normalizer, minibatch, k_loss
+        )
+        grads = jax.lax.pmean(grads, AXIS)
+        updates, opt_state = optimizer.update(grads, opt_state, params)
+        return (optax.apply_updates(params, updates), opt_state, key), metrics
+
+    def epoch(carry, _):
+        params, opt_state, key = carry
+        key, k_perm = jax.random.split(key)
+        perm = jax.random.permutation(k_perm, jax.tree.leaves(data)[0].shape[0])
+        shuffled = jax.tree.map(
+            lambda x: x[perm].reshape((cfg.num_minibatches, -1) + x.shape[1:]), data
+        )
+        return jax.lax.scan(minibatch_step, (params, opt_state, key), shuffled)
+
+    (params, opt_state, _), metrics = jax.lax.scan(
+        epoch, (params, opt_state, key), None, length=cfg.num_epochs
+    )
+    return params, opt_state, jax.tree.map(jnp.mean, metrics)
+
+
+def make_iteration(env: Env, networks, optimizer, cfg: PPOConfig, mesh: Mesh):
+    """Build the jitted, data-parallel PPO iteration: `TrainState -> (TrainState, metrics)`."""
+    make_policy = ppo_networks.make_inference_fn(networks)
+    loss_fn = functools.partial(
+        ppo_losses.compute_ppo_loss,
+        ppo_network=networks,
+        entropy_cost=cfg.entropy_cost,
+        discounting=cfg.discount,
+        reward_scaling=cfg.reward_scaling,
+        gae_lambda=cfg.gae_lambda,
+        clipping_epsilon=cfg.clipping_epsilon,
+        normalize_advantage=True,
+    )
+    local_envs = cfg.num_envs // mesh.size
+
+    def iteration(ts: TrainState) -> tuple[TrainState, dict]:
+        key, next_key = jax.random.split(ts.key)
+        key = jax.random.fold_in(key, jax.lax.axis_index(AXIS))  # per-device randomness
+        k_rollout, k_sgd = jax.random.split(key)
+
+        # 1. Roll out at the current mu.
+        task_params = batched_params(env.task, ts.curriculum.mu, local_envs)
+        policy = make_policy((ts.normalizer, ts.params.policy))
+        env_state, data, outs = rollout(
+            env, policy, ts.env_state, task_params, k_rollout, cfg.unroll_length
+        )
+
+        # 2. Observation statistics, reduced across devices.
+        normalizer = ts.normalizer
+        if cfg.normalize_observations:
+            normalizer = running_statistics.update(
+                normalizer, data.observation, pmap_axis_name=AXIS
+            )
+
+        # 3. Curriculum: the threshold rule on the episodes that finished, all devices.
+        totals = jax.lax.psum(episode_totals(outs), AXIS)
+        curriculum = threshold.advance(ts.curriculum, totals["return_sum"], totals["episodes"])
+
+        # 4. SGD epochs on the batch-major data.
+        data = jax.tree.map(lambda x: jnp.swapaxes(x, 0, 1), data)
+        params, opt_state, losses = sgd(
+            loss_fn, optimizer, ts.params, ts.opt_state, normalizer, data, k_sgd, cfg
+        )
+
+        metrics = {
+            **totals,
+            **{f"loss/{k}": v for k, v in losses.items()},
+            **{f"reward/{k}": v.mean() for k, v in outs.terms.items()},
+            "step_reward": outs.reward.mean(),
+        }
+        metrics = jax.lax.pmean({k: v for k, v in metrics.items() if k not in totals}, AXIS) | {
+            k: metrics[k] for k in totals
+        }
+        new_state = TrainState(
+            params=params,
+            opt_state=opt_state,
+            normalizer=normalizer,
+            env_state=env_state,
+            curriculum=curriculum,
+            key=next_key,
+            iteration=ts.iteration + 1,
+        )
+        return new_state, metrics
+
+    @functools.partial(jax.jit, donate_argnums=0)
+    def run(ts: TrainState):
+        specs = state_specs(ts)
+        # MJX's solver mixes device-varying and invariant values in its conds, which the
+        # varying-manual-axes check rejects; replication of the P() outputs is guaranteed
+        # by the psum/pmean reductions above instead.
+        sharded = jax.shard_map(
+            iteration, mesh=mesh, in_specs=(specs,), out_specs=(specs, P()), check_vma=False
+        )
+        return sharded(ts)
+
+    return run
+
+
+def make_evaluator(env: Env, networks, num_envs: int):
+    """Build a jitted evaluation: deterministic policy, one episode per env at a given mu.
+
+    `evaluate(params, normalizer, mu, key) -> {return, success_rate, episode_length}`.
+    Every episode ends within `episode_length` steps, so one scan of that length sees all.
+    """
+    make_policy = ppo_networks.make_inference_fn(networks)
+    length = env.task.episode_length
+
+    @jax.jit
+    def evaluate(params, normalizer, mu, key):
+        policy = make_policy((normalizer, params.policy), deterministic=True)
+        task_params = batched_params(env.task, mu, num_envs)
+        state = jax.vmap(env.reset)(jax.random.split(key, num_envs), task_params)
+        zeros = jnp.zeros(num_envs)
+        init = (state, zeros.astype(bool), zeros, zeros, zeros.astype(bool))
+
+        def one_step(carry, _):
+            state, finished, ret, ep_len, success = carry
+            action, _ = policy(state.obs, key)
+            state, out = jax.vmap(env.step)(state, action, task_params)
+            first = out.done & ~finished
+            ret = jnp.where(first, out.episode_return, ret)
+            ep_len = jnp.where(first, out.episode_length, ep_len)
+            success = jnp.where(first, out.success, success)
+            return (state, finished | out.done, ret, ep_len, success), None
+
+        (_, _, ret, ep_len, success), _ = jax.lax.scan(one_step, init, None, length=length)
+        return {
+            "return": ret.mean(),
+            "success_rate": success.astype(jnp.float32).mean(),
+            "episode_length": ep_len.mean(),
+        }
+
+    return evaluate

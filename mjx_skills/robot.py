@@ -1,0 +1,125 @@
+"""The robot: its spec (every robot-specific name and number) and the state tasks read.
+
+Bring your own quadruped by writing another `RobotSpec`: the env resolves every index
+from the names here when it is built, so nothing else in the code knows the Go1.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+from flax import struct
+
+LEGS = ("FR", "FL", "RR", "RL")
+JOINTS_PER_LEG = ("abduction", "hip", "knee")
+
+
+@dataclasses.dataclass(frozen=True)
+class RobotSpec:
+    """Names that tie the env to one robot model."""
+
+    root_joint: str = "root"
+    trunk_body: str = "trunk"
+    trunk_geom: str = "trunk"
+    joints: tuple[str, ...] = tuple(f"{leg}_{j}" for leg in LEGS for j in JOINTS_PER_LEG)
+    feet: tuple[str, ...] = tuple(f"{leg}_foot" for leg in LEGS)
+    home_key: str = "home"
+
+
+GO1 = RobotSpec()
+
+
+@dataclasses.dataclass(frozen=True)
+class RobotIndex:
+    """Addresses resolved from a `RobotSpec` on one compiled model (numpy, static)."""
+
+    qpos_joints: np.ndarray  # [12] qpos addresses of the actuated joints
+    qvel_joints: np.ndarray  # [12] qvel addresses
+    home_qpos: np.ndarray  # [nq]
+    home_ctrl: np.ndarray  # [nu] joint targets of the home pose
+    joint_low: np.ndarray  # [12] joint range
+    joint_high: np.ndarray
+    torque_limit: np.ndarray  # [12] actuator force limits
+    trunk_geom: int
+    feet: np.ndarray  # foot geom ids
+
+    @classmethod
+    def resolve(cls, model: mujoco.MjModel, spec: RobotSpec = GO1) -> RobotIndex:
+        def jid(name: str) -> int:
+            i = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, name)
+            if i < 0:
+                raise ValueError(f"model has no joint named {name!r}")
+            return i
+
+        root = jid(spec.root_joint)
+        if model.jnt_type[root] != mujoco.mjtJoint.mjJNT_FREE or model.jnt_qposadr[root] != 0:
+            raise ValueError(f"{spec.root_joint!r} must be the model's first joint, a free joint")
+        joints = [jid(n) for n in spec.joints]
+        acts = [model.actuator(n).trnid[0] for n in spec.joints]
+        if acts != joints:
+            raise ValueError(
+                "actuators must be named like the joints they drive, in the same order"
+            )
+        key = model.keyframe(spec.home_key)
+        geom = lambda n: mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, n)  # noqa: E731
+        return cls(
+            qpos_joints=model.jnt_qposadr[joints].astype(np.int32),
+            qvel_joints=model.jnt_dofadr[joints].astype(np.int32),
+            home_qpos=np.array(key.qpos, np.float32),
+            home_ctrl=np.array(key.ctrl, np.float32),
+            joint_low=model.jnt_range[joints, 0].astype(np.float32),
+            joint_high=model.jnt_range[joints, 1].astype(np.float32),
+            torque_limit=model.actuator_forcerange[:, 1].astype(np.float32),
+            trunk_geom=geom(spec.trunk_geom),
+            feet=np.array([geom(n) for n in spec.feet], np.int32),
+        )
+
+
+@struct.dataclass
+class RobotState:
+    """What a task sees of the robot after a control step (one env; batch axes in front).
+
+    Derived from qpos/qvel alone (plus the actuator forces of the last substep), so it can
+    be built at reset without a forward pass.
+    """
+
+    trunk_pos: jax.Array  # [3] world
+    trunk_quat: jax.Array  # [4] world, wxyz
+    trunk_lin_vel: jax.Array  # [3] world frame
+    trunk_lin_vel_local: jax.Array  # [3] trunk frame
+    trunk_ang_vel: jax.Array  # [3] trunk frame (roll, pitch, yaw rates)
+    gravity: jax.Array  # [3] unit gravity direction in the trunk frame (what an IMU reads)
+    joint_pos: jax.Array  # [12]
+    joint_vel: jax.Array  # [12]
+    joint_torque: jax.Array  # [12]
+
+
+def rotate_inverse(quat: jax.Array, v: jax.Array) -> jax.Array:
+    """Express world vector `v` in the frame of unit quaternion `quat` (wxyz)."""
+    w, u = quat[0], quat[1:]
+    # R^T v = v - 2w (u x v) + 2 u x (u x v)
+    t = jnp.cross(u, v)
+    return v - 2.0 * w * t + 2.0 * jnp.cross(u, t)
+
+
+def robot_state(
+    index: RobotIndex, qpos: jax.Array, qvel: jax.Array, torque: jax.Array
+) -> RobotState:
+    """Build the task-facing robot state of one env from its generalised coordinates."""
+    quat = qpos[3:7] / jnp.linalg.norm(qpos[3:7])
+    lin_vel = qvel[0:3]  # a free joint's linear velocity is in the world frame...
+    return RobotState(
+        trunk_pos=qpos[0:3],
+        trunk_quat=quat,
+        trunk_lin_vel=lin_vel,
+        trunk_lin_vel_local=rotate_inverse(quat, lin_vel),
+        trunk_ang_vel=qvel[3:6],  # ...and its angular velocity in the body frame.
+        gravity=rotate_inverse(quat, jnp.array([0.0, 0.0, -1.0])),
+        joint_pos=qpos[index.qpos_joints],
+        joint_vel=qvel[index.qvel_joints],
+        joint_torque=torque,
+    )

@@ -1,0 +1,78 @@
+"""What a task is: data plus pure functions, plugged into the env.
+
+Each task module in `tasks/` builds one `Task`. The env calls its functions per env (vmap
+adds the batch axis) with the `RobotState` of the step and the task's parameters for the
+episode, which the task's curriculum derives from mu. Reward terms are sign-free and
+named; their signed weights sit beside them in the task, and `weighted_reward` is the one
+place where they are summed and scaled by the control period.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Callable, Mapping
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+
+from mjx_skills.robot import RobotState
+
+Params = Any  # a flax struct of task parameters; must have a `termination_penalty` field
+Memory = Any  # a pytree the task keeps per episode (e.g. accumulated pitch)
+
+
+@dataclasses.dataclass(frozen=True)
+class CurriculumSpec:
+    """How the task's curriculum is driven and reported."""
+
+    kind: str  # "task-driven" (mu changes the reward) or "environment-driven" (the world)
+    quantity: str  # what mu sets, e.g. "target speed"
+    unit: str  # unit of `value`, e.g. "m/s"
+    threshold: float  # R_bar: mean episodic return that earns an advance
+    step: float  # how much mu grows per advance
+    value: Callable[[jax.Array], jax.Array]  # mu -> the quantity, in `unit`
+
+
+@dataclasses.dataclass(frozen=True)
+class Task:
+    name: str
+    description: str
+    scene: str  # MJCF file in mjx_skills/assets
+    episode_length: int  # control steps (100 Hz)
+    curriculum: CurriculumSpec
+    params: Callable[[jax.Array], Params]  # mu -> parameters of an episode
+    reward: Callable[[RobotState, jax.Array, jax.Array, Params], tuple[jax.Array, dict]]
+    terminated: Callable[[RobotState, Params], jax.Array]
+    init_memory: Callable[[], Memory]
+    update_memory: Callable[[Memory, RobotState, Params], Memory]
+    success: Callable[[Memory, RobotState, Params, jax.Array], jax.Array]
+    command: Callable[[Params], jax.Array]  # task inputs appended to the observation
+
+    def summary(self) -> dict:
+        c = self.curriculum
+        return {
+            "name": self.name,
+            "description": self.description,
+            "curriculum": f"{c.kind}: {c.quantity} {float(c.value(0.0)):g} -> "
+            f"{float(c.value(1.0)):g} {c.unit}",
+            "scene": self.scene,
+            "episode_length": self.episode_length,
+            "threshold": c.threshold,
+            "step": c.step,
+        }
+
+
+def weighted_reward(
+    terms: Mapping[str, jax.Array], weights: Mapping[str, float], dt: float
+) -> tuple[jax.Array, dict[str, jax.Array]]:
+    """Sum sign-free terms with signed weights, scaled by the control period.
+
+    Returns the total and the weighted, dt-scaled contribution of each term (what is
+    logged as `reward/<name>`), so a term's size in the logs is its share of the return.
+    """
+    if set(terms) != set(weights):
+        raise ValueError(f"reward terms {sorted(terms)} and weights {sorted(weights)} differ")
+    parts = {k: weights[k] * terms[k] * dt for k in terms if weights[k] != 0.0}
+    total = sum(parts.values(), jnp.zeros(()))
+    return total, parts

@@ -1,0 +1,228 @@
+"""The host loop: build a run, call the jitted iteration, evaluate, log, checkpoint.
+
+Everything per step happens inside `ppo.make_iteration`; this module only orchestrates
+between iterations. SIGINT and SIGTERM stop the run at the next iteration boundary with a
+final checkpoint, so Ctrl-C never loses more than the iteration in flight.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+import json
+import pathlib
+import signal
+import time
+from collections.abc import Callable
+
+import jax
+import jax.numpy as jnp
+
+from mjx_skills import checkpoint, logs, ppo
+from mjx_skills.config import TrainConfig
+from mjx_skills.curricula import threshold
+from mjx_skills.env import Env
+from mjx_skills.tasks import get_task
+
+
+class RunDirError(Exception):
+    """The run dir cannot be used as asked (exists, missing, unwritable)."""
+
+
+@dataclasses.dataclass
+class Run:
+    """Everything built once for a config: env, networks, compiled functions."""
+
+    config: TrainConfig
+    env: Env
+    networks: object
+    optimizer: object
+    mesh: object
+    iteration: Callable
+    evaluate: Callable
+
+    @classmethod
+    def build(cls, config: TrainConfig, devices=None) -> Run:
+        devices = list(devices if devices is not None else jax.local_devices())
+        config.validate(len(devices))
+        env = Env(get_task(config.task), config.env)
+        networks = ppo.make_networks(env, config.ppo)
+        optimizer = ppo.make_optimizer(config.ppo)
+        mesh = ppo.make_mesh(devices)
+        return cls(
+            config=config,
+            env=env,
+            networks=networks,
+            optimizer=optimizer,
+            mesh=mesh,
+            iteration=ppo.make_iteration(env, networks, optimizer, config.ppo, mesh),
+            evaluate=ppo.make_evaluator(env, networks, config.eval_envs),
+        )
+
+    def initial_state(self) -> ppo.TrainState:
+        c, spec = self.config, self.env.task.curriculum
+        curriculum = threshold.init(spec.threshold, spec.step, c.mu_init)
+        state = ppo.init_train_state(
+            self.env, self.networks, self.optimizer, c.ppo, curriculum, jax.random.PRNGKey(c.seed)
+        )
+        return ppo.shard_state(state, self.mesh)
+
+    def checkpoint_identity(self) -> dict:
+        """Meta fields a checkpoint must match to be resumed by this run."""
+        return {"task": self.config.task, "config": _structural(self.config)}
+
+    def eval_row(self, state: ppo.TrainState) -> dict:
+        key = jax.random.fold_in(jax.random.PRNGKey(self.config.seed + 1), state.iteration)
+        row = {}
+        for prefix, mu in (("eval", state.curriculum.mu), ("eval_mu1", jnp.ones(()))):
+            m = jax.device_get(self.evaluate(state.params, state.normalizer, jnp.mean(mu), key))
+            row |= {f"{prefix}/{k}": float(v) for k, v in m.items()}
+        return row
+
+
+def _structural(config: TrainConfig) -> dict:
+    """The config fields that shape the training state (others may change on resume)."""
+    d = config.to_dict()
+    for k in ("total_steps", "eval_every", "checkpoint_every", "keep_checkpoints", "eval_envs"):
+        d.pop(k)
+    return d
+
+
+def prepare_run_dir(run_dir: pathlib.Path, config: TrainConfig) -> None:
+    """Create a new run dir and write config.json; refuse one that holds a run."""
+    if checkpoint.steps(run_dir) or (run_dir / logs.METRICS).exists():
+        raise RunDirError(f"{run_dir} already holds a run; pass --resume {run_dir} to continue it")
+    try:
+        run_dir.mkdir(parents=True, exist_ok=True)
+        (run_dir / logs.CONFIG).write_text(json.dumps(config.to_dict(), indent=2) + "\n")
+    except OSError as e:
+        raise RunDirError(f"cannot write to run dir {run_dir}: {e.strerror or e}") from None
+
+
+def load_run_config(run_dir: pathlib.Path) -> TrainConfig:
+    path = run_dir / logs.CONFIG
+    if not path.is_file():
+        raise RunDirError(f"{run_dir} is not a run dir (no {logs.CONFIG})")
+    try:
+        return TrainConfig.from_dict(json.loads(path.read_text()))
+    except (OSError, json.JSONDecodeError, TypeError, ValueError) as e:
+        raise RunDirError(f"{path} is unreadable: {e}") from None
+
+
+@contextlib.contextmanager
+def stop_on_signals():
+    """Turn SIGINT/SIGTERM into a flag the loop checks between iterations."""
+    flag = {"stop": None}
+
+    def handler(signum, _frame):
+        flag["stop"] = signal.Signals(signum).name
+
+    old = {s: signal.signal(s, handler) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        yield flag
+    finally:
+        for s, h in old.items():
+            signal.signal(s, h)
+
+
+def metrics_row(metrics: dict) -> dict:
+    """Per-episode means (None when no episode finished) and the loss/reward terms."""
+    eps = float(metrics["episodes"])
+
+    def per_episode(k: str) -> float | None:
+        return float(metrics[k]) / eps if eps else None
+
+    return {
+        "episodes": eps,
+        "episode_return": per_episode("return_sum"),
+        "success_rate": per_episode("success_sum"),
+        "episode_length": per_episode("length_sum"),
+        "terminated": float(metrics["terminated"]),
+        "diverged": float(metrics["diverged"]),
+        **{k: float(v) for k, v in metrics.items() if "/" in k},
+    }
+
+
+def train(
+    config: TrainConfig,
+    run_dir: pathlib.Path,
+    resume: bool = False,
+    devices=None,
+    reporter: Callable[[dict], None] | None = None,
+    say: Callable[[str], None] = print,
+    stop_after: int | None = None,
+) -> dict:
+    """Train (or continue) a run in `run_dir`. Returns the last metrics row.
+
+    `reporter` is called with each row (the CLI's progress display). `stop_after` ends
+    the run after that many iterations of this call, with a checkpoint (for tests).
+    """
+    run_dir = pathlib.Path(run_dir)
+    run = Run.build(config, devices)
+    state = run.initial_state()
+    wall_offset = 0.0
+    if resume:
+        restored = checkpoint.restore_latest(run_dir, state, expect=run.checkpoint_identity())
+        for line in restored.skipped:
+            say(f"skipping checkpoint {line}")
+        state = ppo.shard_state(restored.state, run.mesh)
+        wall_offset = float(restored.meta.get("wall_s", 0.0))
+        say(f"resumed {run_dir} at iteration {restored.step}")
+        log = logs.RunLog(run_dir, keep_until=restored.step)
+    else:
+        prepare_run_dir(run_dir, config)
+        log = logs.RunLog(run_dir)
+
+    spec = run.env.task.curriculum
+    start = int(state.iteration)
+    total = config.iterations
+    batch = config.ppo.env_steps_per_iteration
+    t_start = time.perf_counter()
+    row: dict = {}
+
+    def save(it: int, wall_s: float) -> None:
+        meta = run.checkpoint_identity() | {
+            "iteration": it,
+            "env_steps": it * batch,
+            "wall_s": wall_s,
+        }
+        checkpoint.save(run_dir, it, state, meta, keep=config.keep_checkpoints)
+        logs.plot_curriculum(run_dir, spec.quantity, spec.unit)
+
+    try:
+        with stop_on_signals() as flag:
+            it = start
+            while it < total:
+                t0 = time.perf_counter()
+                state, metrics = run.iteration(state)
+                metrics = jax.device_get(metrics)
+                it += 1
+                dt = time.perf_counter() - t0
+                mu = float(jnp.mean(state.curriculum.mu))
+                row = {
+                    "iteration": it,
+                    "env_steps": it * batch,
+                    "wall_s": wall_offset + time.perf_counter() - t_start,
+                    "steps_per_s": batch / dt,
+                    "mu": mu,
+                    "curriculum_value": float(spec.value(mu)),
+                    **metrics_row(metrics),
+                }
+                if it == start + 1:
+                    row["compile_s"] = dt
+                last = it == total or flag["stop"] or (stop_after and it - start >= stop_after)
+                if (config.eval_every and it % config.eval_every == 0) or last:
+                    row |= run.eval_row(state)
+                log.write(row)
+                if reporter:
+                    reporter(row | {"total_iterations": total})
+                if it % config.checkpoint_every == 0 or last:
+                    save(it, row["wall_s"])
+                if flag["stop"]:
+                    say(f"{flag['stop']}: saved checkpoint at iteration {it} in {run_dir}")
+                    break
+                if stop_after and it - start >= stop_after:
+                    break
+    finally:
+        log.close()
+    return row

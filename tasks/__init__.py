@@ -1,0 +1,18 @@
+"""Task registry: one module per task, each exporting `TASK`."""
+
+from __future__ import annotations
+
+from mjx_skills.tasks import locomotion
+
+from mjx_skills.task import Task
+
+TASKS: dict[str, Task] = {t.name: t for t in (locomotion.TASK,)}
+
+
+def get_task(name: str) -> Task:
+    try:
+        return TASKS[name]
+    except KeyError:
+        raise ValueError(
+            f"unknown task {name!r}; known tasks: {', '.join(sorted(TASKS))}"
+        ) from None
