@@ -40,7 +40,7 @@ OBS_VARIANTS = ("full", "reduced")
 @dataclasses.dataclass(frozen=True)
 class EnvConfig:
     substeps: int = 4  # physics steps per control step: 400 Hz / 100 Hz
-    action_scale: float = 0.3  # rad of joint-target offset per unit of action
+    action_scale: float = 0.5  # rad of joint-target offset per unit of action
     filter_cutoff_hz: float = 5.0  # low-pass on joint targets; the paper keeps it < 7.5 Hz
     obs: str = "full"  # "full" or "reduced" (no global trunk position)
     init_joint_noise: float = 0.05  # rad, uniform, on the home pose at reset

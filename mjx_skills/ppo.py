@@ -43,7 +43,7 @@ class PPOConfig:
     num_epochs: int = 4
     learning_rate: float = 3e-4
     entropy_cost: float = 1e-2
-    discount: float = 0.97
+    discount: float = 0.99  # 1 s horizon at 100 Hz
     gae_lambda: float = 0.95
     clipping_epsilon: float = 0.2
     max_grad_norm: float = 1.0

@@ -2,9 +2,8 @@
 
 from __future__ import annotations
 
-from mjx_skills.tasks import locomotion
-
 from mjx_skills.task import Task
+from mjx_skills.tasks import locomotion
 
 TASKS: dict[str, Task] = {t.name: t for t in (locomotion.TASK,)}
 

@@ -9,8 +9,8 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 from flax import struct
-from mjx_skills.curricula import locomotion as curriculum
 
+from mjx_skills.curricula import locomotion as curriculum
 from mjx_skills.robot import RobotState
 from mjx_skills.task import CurriculumSpec, Task, weighted_reward
 
