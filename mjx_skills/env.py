@@ -9,8 +9,9 @@ smoothed by a second-order Butterworth low-pass filter (the paper's jerk filter)
 state lives in the env state. Episodes end on the task's termination (with its penalty),
 on time-out, or when the physics diverges (NaN or runaway velocity): that env is reset
 and the event counted, and its transition is marked truncated with a zero reward, so no
-NaN reaches the optimizer. Finished envs are reset in place (auto-reset); the episode's
-task parameters are taken from the curriculum at its start.
+NaN reaches the optimizer. Finished envs are reset in place (auto-reset); an episode is
+played at the mu it started with, and reports it, so the curriculum can tell which
+episodes ran at the current difficulty.
 
 The env state keeps only the physics state that `mjx.step` needs (qpos, qvel, warm
 start, mocap poses), not a whole `mjx.Data`: a small scan carry and a small checkpoint,
@@ -138,7 +139,7 @@ class EnvState:
     obs: jax.Array
     filter: jax.Array  # [2, 12] low-pass filter state
     last_action: jax.Array  # [12]
-    params: Params  # the task parameters of this episode
+    mu: jax.Array  # the curriculum value this episode started with
     memory: Memory  # the task's per-episode memory
     steps: jax.Array  # int32 control steps into the episode
     episode_return: jax.Array
@@ -156,6 +157,7 @@ class StepOutput:
     done: jax.Array
     episode_return: jax.Array  # of the episode that ended here (valid where done)
     episode_length: jax.Array
+    episode_mu: jax.Array  # the mu it was played at
     success: jax.Array  # of the episode that ended here (valid where done)
     terms: dict  # weighted reward terms
 
@@ -217,8 +219,12 @@ class Env:
 
     # -- API
 
-    def reset(self, key: jax.Array, params: Params) -> EnvState:
-        """A new episode near the home pose. Needs no forward pass (see `robot_state`)."""
+    def reset(self, key: jax.Array, mu: jax.Array) -> EnvState:
+        """A new episode at curriculum value `mu`, near the home pose.
+
+        Needs no forward pass: observations come from qpos/qvel (see `robot_state`).
+        """
+        params = self.task.params(mu)
         key, kq, kv = jax.random.split(key, 3)
         c, idx = self.config, self.index
         qpos = jnp.asarray(idx.home_qpos)
@@ -241,7 +247,7 @@ class Env:
             obs=self._observe(robot, last_action, params),
             filter=filter_rest_state(self._b, self._a, qpos[idx.qpos_joints]),
             last_action=last_action,
-            params=params,
+            mu=jnp.asarray(mu, jnp.float32),
             memory=self.task.init_memory(),
             steps=jnp.zeros((), jnp.int32),
             episode_return=jnp.zeros(()),
@@ -264,10 +270,10 @@ class Env:
         return new, data.actuator_force
 
     def step(
-        self, state: EnvState, action: jax.Array, params: Params
+        self, state: EnvState, action: jax.Array, mu: jax.Array
     ) -> tuple[EnvState, StepOutput]:
-        """One control step; `params` are the curriculum's current task parameters, used
-        by the episode that starts here if this one ends."""
+        """One control step of the episode's task; `mu` is the curriculum's current value,
+        which the episode that starts here (if this one ends) is played at."""
         task, idx = self.task, self.index
         action = jnp.clip(action, -1.0, 1.0)
         filt, ctrl = filter_step(self._b, self._a, state.filter, self.joint_targets(action))
@@ -282,7 +288,7 @@ class Env:
         safe = jax.tree.map(lambda new, old: jnp.where(diverged, old, new), physics, state.physics)
         robot = robot_state(idx, safe.qpos, safe.qvel, jnp.where(diverged, 0.0, torque))
 
-        p = state.params
+        p = task.params(state.mu)
         reward, terms = task.reward(robot, action, state.last_action, p)
         terminated = task.terminated(robot, p) & ~diverged
         reward = jnp.where(diverged, 0.0, reward - terminated * p.termination_penalty)
@@ -298,13 +304,13 @@ class Env:
             obs=self._observe(robot, action, p),
             filter=filt,
             last_action=action,
-            params=p,
+            mu=state.mu,
             memory=memory,
             steps=steps,
             episode_return=episode_return,
             key=key,
         )
-        fresh = self.reset(reset_key, params)
+        fresh = self.reset(reset_key, mu)
         new_state = jax.tree.map(lambda f, c: jnp.where(done, f, c), fresh, continued)
         out = StepOutput(
             reward=reward,
@@ -314,6 +320,7 @@ class Env:
             done=done,
             episode_return=episode_return,
             episode_length=steps,
+            episode_mu=state.mu,
             success=task.success(memory, robot, p, terminated) & ~diverged,
             terms=terms,
         )

@@ -142,9 +142,9 @@ def state_specs(state: TrainState) -> TrainState:
     )
 
 
-def batched_params(task, mu: jax.Array, n: int):
-    """Task parameters for `n` envs from a scalar or per-env mu."""
-    return jax.vmap(task.params)(jnp.broadcast_to(mu, (n,)))
+def per_env(mu: jax.Array, n: int) -> jax.Array:
+    """A scalar or per-env mu as one value per env."""
+    return jnp.broadcast_to(jnp.asarray(mu, jnp.float32), (n,))
 
 
 def init_train_state(
@@ -156,8 +156,8 @@ def init_train_state(
         policy=networks.policy_network.init(k_policy),
         value=networks.value_network.init(k_value),
     )
-    task_params = batched_params(env.task, curriculum.mu, cfg.num_envs)
-    env_state = jax.vmap(env.reset)(jax.random.split(k_env, cfg.num_envs), task_params)
+    mu = per_env(curriculum.mu, cfg.num_envs)
+    env_state = jax.vmap(env.reset)(jax.random.split(k_env, cfg.num_envs), mu)
     return TrainState(
         params=params,
         opt_state=optimizer.init(params),
@@ -187,7 +187,7 @@ def shard_state(state: TrainState, mesh: Mesh) -> TrainState:
 
 
 def rollout(
-    env: Env, policy, env_state: EnvState, task_params, key: jax.Array, length: int
+    env: Env, policy, env_state: EnvState, mu: jax.Array, key: jax.Array, length: int
 ) -> tuple[EnvState, brax_types.Transition, StepOutput]:
     """Scan `length` control steps over the batched env (batch axis inside the scan).
 
@@ -196,7 +196,7 @@ def rollout(
 
     def one_step(state: EnvState, key: jax.Array):
         action, policy_extras = policy(state.obs, key)
-        next_state, out = jax.vmap(env.step)(state, action, task_params)
+        next_state, out = jax.vmap(env.step)(state, action, mu)
         transition = brax_types.Transition(
             observation=state.obs,
             action=action,
@@ -216,9 +216,14 @@ def rollout(
     return env_state, transitions, outs
 
 
-def episode_totals(outs: StepOutput) -> dict[str, jax.Array]:
-    """Sums over the episodes that finished in a rollout (to be psum'd across devices)."""
-    done = outs.done.astype(jnp.float32)
+def episode_totals(outs: StepOutput, mu: jax.Array) -> dict[str, jax.Array]:
+    """Sums over the episodes that finished in a rollout at curriculum value `mu`
+    (to be psum'd across devices).
+
+    Episodes that started before the last advance were played at an easier mu: counting
+    them would let mu run ahead of the policy (an episode spans many iterations).
+    """
+    done = (outs.done & (outs.episode_mu == mu)).astype(jnp.float32)
     return {
         "episodes": done.sum(),
         "return_sum": (done * outs.episode_return).sum(),
@@ -278,11 +283,9 @@ def make_iteration(env: Env, networks, optimizer, cfg: PPOConfig, mesh: Mesh):
         k_rollout, k_sgd = jax.random.split(key)
 
         # 1. Roll out at the current mu.
-        task_params = batched_params(env.task, ts.curriculum.mu, local_envs)
+        mu = per_env(ts.curriculum.mu, local_envs)
         policy = make_policy((ts.normalizer, ts.params.policy))
-        env_state, data, outs = rollout(
-            env, policy, ts.env_state, task_params, k_rollout, cfg.unroll_length
-        )
+        env_state, data, outs = rollout(env, policy, ts.env_state, mu, k_rollout, cfg.unroll_length)
 
         # 2. Observation statistics, reduced across devices.
         normalizer = ts.normalizer
@@ -292,7 +295,7 @@ def make_iteration(env: Env, networks, optimizer, cfg: PPOConfig, mesh: Mesh):
             )
 
         # 3. Curriculum: the threshold rule on the episodes that finished, all devices.
-        totals = jax.lax.psum(episode_totals(outs), AXIS)
+        totals = jax.lax.psum(episode_totals(outs, mu), AXIS)
         curriculum = threshold.advance(ts.curriculum, totals["return_sum"], totals["episodes"])
 
         # 4. SGD epochs on the batch-major data.
@@ -347,15 +350,15 @@ def make_evaluator(env: Env, networks, num_envs: int):
     @jax.jit
     def evaluate(params, normalizer, mu, key):
         policy = make_policy((normalizer, params.policy), deterministic=True)
-        task_params = batched_params(env.task, mu, num_envs)
-        state = jax.vmap(env.reset)(jax.random.split(key, num_envs), task_params)
+        mu = per_env(mu, num_envs)
+        state = jax.vmap(env.reset)(jax.random.split(key, num_envs), mu)
         zeros = jnp.zeros(num_envs)
         init = (state, zeros.astype(bool), zeros, zeros, zeros.astype(bool))
 
         def one_step(carry, _):
             state, finished, ret, ep_len, success = carry
             action, _ = policy(state.obs, key)
-            state, out = jax.vmap(env.step)(state, action, task_params)
+            state, out = jax.vmap(env.step)(state, action, mu)
             first = out.done & ~finished
             ret = jnp.where(first, out.episode_return, ret)
             ep_len = jnp.where(first, out.episode_length, ep_len)

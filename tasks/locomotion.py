@@ -28,7 +28,7 @@ WEIGHTS = {
     "action_rate_l2": -0.01,
     "orientation_l2": -1.0,
 }
-TRACKING_SIGMA = 0.25  # m/s: width of the velocity-tracking kernel
+TRACKING_SIGMA = 0.5  # m/s: width of the velocity-tracking kernel (legged_gym's 0.25 m^2/s^2)
 
 # R_bar: a perfect episode earns ~5 (1 per second for 5 s, dt-scaled). 3.0 asks for good
 # tracking over most of the episode at the current speed, net of the penalties, before the
