@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+import functools
 import json
 import pathlib
 import signal
@@ -43,21 +44,10 @@ class Run:
 
     @classmethod
     def build(cls, config: TrainConfig, devices=None) -> Run:
-        devices = list(devices if devices is not None else jax.local_devices())
+        devices = tuple(devices if devices is not None else jax.local_devices())
         config.validate(len(devices))
-        env = Env(get_task(config.task), config.env)
-        networks = ppo.make_networks(env, config.ppo)
-        optimizer = ppo.make_optimizer(config.ppo)
-        mesh = ppo.make_mesh(devices)
-        return cls(
-            config=config,
-            env=env,
-            networks=networks,
-            optimizer=optimizer,
-            mesh=mesh,
-            iteration=ppo.make_iteration(env, networks, optimizer, config.ppo, mesh),
-            evaluate=ppo.make_evaluator(env, networks, config.eval_envs),
-        )
+        parts = _build(config.task, config.ppo, config.env, config.eval_envs, devices)
+        return cls(config, *parts)
 
     def initial_state(self) -> ppo.TrainState:
         c, spec = self.config, self.env.task.curriculum
@@ -78,6 +68,19 @@ class Run:
             m = jax.device_get(self.evaluate(state.params, state.normalizer, jnp.mean(mu), key))
             row |= {f"{prefix}/{k}": float(v) for k, v in m.items()}
         return row
+
+
+@functools.lru_cache(maxsize=8)
+def _build(task: str, ppo_cfg: ppo.PPOConfig, env_cfg, eval_envs: int, devices: tuple):
+    """Env, networks and compiled functions, shared by runs of the same shape (a resumed
+    run in the same process reuses the compiled iteration)."""
+    env = Env(get_task(task), env_cfg)
+    networks = ppo.make_networks(env, ppo_cfg)
+    optimizer = ppo.make_optimizer(ppo_cfg)
+    mesh = ppo.make_mesh(list(devices))
+    iteration = ppo.make_iteration(env, networks, optimizer, ppo_cfg, mesh)
+    evaluate = ppo.make_evaluator(env, networks, eval_envs)
+    return env, networks, optimizer, mesh, iteration, evaluate
 
 
 def _structural(config: TrainConfig) -> dict:
