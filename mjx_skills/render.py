@@ -1,7 +1,8 @@
 """Look at a trained policy: roll it out in MJX and draw the frames with MuJoCo's renderer.
 
 The rollout uses the same `Env.step` as training (so what you see is what was learned);
-MuJoCo's CPU renderer draws each frame from its qpos (EGL by default: MUJOCO_GL).
+MuJoCo's renderer draws each frame from its qpos. Headless, set MUJOCO_GL=egl (or osmesa)
+before Python starts: mujoco picks its GL backend when it is imported.
 """
 
 from __future__ import annotations
