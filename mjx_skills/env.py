@@ -292,6 +292,7 @@ class Env:
         reward, terms = task.reward(robot, action, state.last_action, p)
         terminated = task.terminated(robot, p) & ~diverged
         reward = jnp.where(diverged, 0.0, reward - terminated * p.termination_penalty)
+        terms = {k: jnp.where(diverged, 0.0, v) for k, v in terms.items()}
         memory = task.update_memory(state.memory, robot, p)
         steps = state.steps + 1
         truncated = (steps >= task.episode_length) | diverged

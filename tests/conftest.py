@@ -1,0 +1,38 @@
+"""Shared fixtures: one locomotion env and its jitted, batched reset/step (compiled once).
+
+The persistent compilation cache is pointed at <repo>/.jax_cache (git-ignored) before jax
+is imported, so a second test run reuses the compiled env step (~20 s -> ~4 s on 2 cores).
+Set JAX_COMPILATION_CACHE_DIR yourself to move or disable it.
+"""
+
+import os
+from pathlib import Path
+
+os.environ.setdefault("JAX_COMPILATION_CACHE_DIR", str(Path(__file__).parents[1] / ".jax_cache"))
+os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "0")
+
+import jax  # noqa: E402
+import pytest  # noqa: E402
+
+from mjx_skills.env import Env, EnvConfig  # noqa: E402
+from mjx_skills.tasks import get_task  # noqa: E402
+
+
+@pytest.fixture(scope="session")
+def locomotion_env() -> Env:
+    return Env(get_task("locomotion"), EnvConfig())
+
+
+@pytest.fixture(scope="session")
+def env_reset(locomotion_env):
+    """jit(vmap(env.reset)): (keys [n], mu [n]) -> EnvState batch."""
+    return jax.jit(jax.vmap(locomotion_env.reset))
+
+
+@pytest.fixture(scope="session")
+def env_step(locomotion_env):
+    """jit(vmap(env.step)): (state batch, action [n, 12], mu [n]) -> (state, StepOutput).
+
+    Compiled once per batch size; keep the batch size (and float32 mu) fixed to reuse it.
+    """
+    return jax.jit(jax.vmap(locomotion_env.step))

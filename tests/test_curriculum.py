@@ -1,0 +1,141 @@
+"""The threshold rule (curricula/threshold.py): when mu advances, by how much, and where it
+stops; eagerly and under jit, for a scalar mu and for one mu per env."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from mjx_skills.curricula import threshold
+
+THRESHOLD = 3.0
+STEP = 0.05
+f32 = np.float32
+JIT_ADVANCE = jax.jit(threshold.advance)
+
+
+@pytest.fixture(params=["eager", "jit"])
+def advance(request):
+    return threshold.advance if request.param == "eager" else JIT_ADVANCE
+
+
+def _call(advance, state, mean_return, episodes):
+    """Advance on `episodes` episodes whose returns average `mean_return` (float32 exact)."""
+    episodes = f32(episodes)
+    return advance(state, jnp.asarray(f32(mean_return) * episodes), jnp.asarray(episodes))
+
+
+def test_init():
+    s = threshold.init(THRESHOLD, STEP, mu=0.25)
+    assert float(s.mu) == pytest.approx(0.25)
+    assert s.mu.dtype == jnp.float32 and s.mu.shape == ()
+    assert float(s.step) == pytest.approx(STEP)
+    assert float(s.threshold) == THRESHOLD
+    assert int(s.advances) == 0 and s.advances.dtype == jnp.int32
+    assert np.isnan(float(s.last_mean_return))
+    assert float(s.last_episodes) == 0.0
+
+
+@pytest.mark.parametrize("mu", [-0.01, 1.01, float("nan")])
+def test_init_rejects_mu_outside_unit_interval(mu):
+    with pytest.raises(ValueError, match="mu"):
+        threshold.init(THRESHOLD, STEP, mu=mu)
+
+
+@pytest.mark.parametrize("mu", [0.0, 1.0])
+def test_init_accepts_mu_bounds(mu):
+    assert float(threshold.init(THRESHOLD, STEP, mu=mu).mu) == mu
+
+
+@pytest.mark.parametrize("step", [0.0, -0.05, float("nan")])
+def test_init_rejects_non_positive_step(step):
+    with pytest.raises(ValueError, match="step"):
+        threshold.init(THRESHOLD, step)
+
+
+@pytest.mark.parametrize("episodes", [1, 4, 37])
+def test_above_threshold_advances_by_exactly_step(advance, episodes):
+    s = threshold.init(THRESHOLD, STEP, mu=0.3)
+    just_above = np.nextafter(f32(THRESHOLD), f32(np.inf))
+    s2 = _call(advance, s, just_above, episodes)
+    assert float(s2.mu) == f32(0.3) + f32(STEP)
+    assert int(s2.advances) == 1
+    assert float(s2.last_mean_return) == pytest.approx(float(just_above))
+    assert float(s2.last_episodes) == episodes
+
+
+@pytest.mark.parametrize("mean_return", [THRESHOLD, THRESHOLD - 1e-3, -10.0])
+def test_at_or_below_threshold_does_not_advance(advance, mean_return):
+    s = threshold.init(THRESHOLD, STEP, mu=0.3)
+    s2 = _call(advance, s, mean_return, 4)
+    assert float(s2.mu) == float(s.mu)
+    assert int(s2.advances) == 0
+    assert float(s2.last_mean_return) == pytest.approx(mean_return)
+    assert float(s2.last_episodes) == 4
+
+
+def test_no_episodes_changes_nothing(advance):
+    s = _call(advance, threshold.init(THRESHOLD, STEP, mu=0.3), 2.0, 5)  # a known last mean
+    # No episode finished: even a huge return sum must not count.
+    s2 = advance(s, jnp.float32(1e6), jnp.float32(0.0))
+    assert float(s2.mu) == float(s.mu)
+    assert int(s2.advances) == int(s.advances) == 0
+    assert float(s2.last_mean_return) == pytest.approx(2.0)
+    assert float(s2.last_episodes) == 0.0
+    # From init, the NaN "no decision yet" stays NaN.
+    s3 = advance(threshold.init(THRESHOLD, STEP), jnp.float32(0.0), jnp.float32(0.0))
+    assert np.isnan(float(s3.last_mean_return))
+    assert float(s3.mu) == 0.0
+
+
+def test_mu_never_passes_one(advance):
+    s = threshold.init(THRESHOLD, STEP, mu=0.98)
+    s = _call(advance, s, 10.0, 4)
+    assert float(s.mu) == 1.0
+    assert int(s.advances) == 1
+    for _ in range(3):
+        s = _call(advance, s, 10.0, 4)
+        assert float(s.mu) == 1.0
+        assert int(s.advances) == 1  # stops counting at the top
+        assert float(s.last_mean_return) == pytest.approx(10.0)
+
+
+def test_full_schedule_takes_one_over_step_advances(advance):
+    s = threshold.init(THRESHOLD, STEP)
+    mus = []
+    for _ in range(25):
+        s = _call(advance, s, 4.0, 8)
+        mus.append(float(s.mu))
+    assert np.all(np.diff(mus) >= 0) and max(mus) == 1.0
+    assert int(s.advances) == round(1 / STEP)
+    assert mus[0] == pytest.approx(STEP)
+
+
+def test_per_env_mu(advance):
+    s = threshold.init(THRESHOLD, STEP)
+    mu = jnp.array([0.0, 0.5, 0.97, 1.0], jnp.float32)
+    s = s.replace(mu=mu)
+    s2 = _call(advance, s, 5.0, 6)
+    assert s2.mu.shape == (4,)
+    np.testing.assert_array_equal(
+        np.asarray(s2.mu), np.minimum(f32(1.0), np.asarray(mu) + f32(STEP))
+    )
+    assert int(s2.advances) == 1
+    # Below threshold: all stay.
+    s3 = _call(advance, s2, 1.0, 6)
+    np.testing.assert_array_equal(np.asarray(s3.mu), np.asarray(s2.mu))
+    # All at 1: no further advance counted.
+    s4 = _call(advance, s.replace(mu=jnp.ones(4, jnp.float32)), 5.0, 6)
+    np.testing.assert_array_equal(np.asarray(s4.mu), np.ones(4, np.float32))
+    assert int(s4.advances) == 0
+
+
+def test_jit_matches_eager():
+    s = threshold.init(THRESHOLD, STEP, mu=0.4)
+    for rs, n in [(13.0, 4.0), (0.0, 0.0), (2.0, 1.0), (100.0, 3.0)]:
+        a = threshold.advance(s, jnp.float32(rs), jnp.float32(n))
+        b = JIT_ADVANCE(s, jnp.float32(rs), jnp.float32(n))
+        for x, y in zip(jax.tree.leaves(a), jax.tree.leaves(b), strict=True):
+            np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
+        s = b
+    assert int(s.advances) == 2
