@@ -3,6 +3,10 @@
     mjx-skills train TASK [--preset cpu|gpu|tiny] [--num-envs N] [--steps N] ...
     mjx-skills train --resume RUN_DIR [--steps N]
     mjx-skills tasks [--json]
+    mjx-skills sweep TASK --obs full,reduced --net small,large [--seeds N] [--steps N]
+    mjx-skills plot RUN_OR_SWEEP_DIR... --out FILE.png [--x env_steps|wall_s]
+                    [--y curriculum|return|success]
+    mjx-skills render RUN_DIR --out FILE.mp4|.gif [--mu 1.0] [--episodes N] [--sheet FILE.png]
 
 Bad input gets one line on stderr and exit code 2, never a traceback.
 """
@@ -11,6 +15,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import pathlib
 import sys
 import time
@@ -87,7 +92,62 @@ def build_parser() -> argparse.ArgumentParser:
 
     k = sub.add_parser("tasks", help="list the tasks")
     k.add_argument("--json", action="store_true", help="machine-readable list")
+
+    w = sub.add_parser("sweep", help="train a grid of observation x network x seed")
+    w.add_argument("task")
+    w.add_argument("--obs", type=_choices_list(("full", "reduced")), default=["full", "reduced"])
+    w.add_argument("--net", type=_names_list, default=["small", "large"])
+    w.add_argument("--seeds", type=_positive_int, default=1)
+    w.add_argument("--steps", type=_positive_int, help="total env steps of each run")
+    w.add_argument("--num-envs", type=_positive_int, dest="num_envs")
+    w.add_argument("--preset", choices=("cpu", "gpu", "tiny"))
+    w.add_argument("--sweep-dir", type=pathlib.Path, dest="sweep_dir")
+    w.add_argument("--quiet", action="store_true")
+
+    p = sub.add_parser("plot", help="curriculum curves of runs or sweeps")
+    p.add_argument("dirs", nargs="+", type=pathlib.Path)
+    p.add_argument("--out", type=pathlib.Path, required=True)
+    p.add_argument("--x", choices=("env_steps", "wall_s"), default="env_steps")
+    p.add_argument("--y", choices=("curriculum", "return", "success"), default="curriculum")
+
+    r = sub.add_parser("render", help="video of a trained policy")
+    r.add_argument("run_dir", type=pathlib.Path)
+    r.add_argument("--out", type=pathlib.Path, help="FILE.mp4 or FILE.gif")
+    r.add_argument("--sheet", type=pathlib.Path, help="also a contact-sheet PNG")
+    r.add_argument("--mu", type=_finite_float, default=1.0)
+    r.add_argument("--episodes", type=_positive_int, default=1)
+    r.add_argument("--camera", default="track")
+    r.add_argument("--every", type=_positive_int, default=4, help="render every N-th step")
+    r.add_argument("--size", type=_size, default=(320, 240), help="WxH, e.g. 320x240")
     return parser
+
+
+def _names_list(text: str) -> list[str]:
+    names = [t.strip() for t in text.split(",") if t.strip()]
+    if not names:
+        raise argparse.ArgumentTypeError(f"expected a comma-separated list, got {text!r}")
+    return names
+
+
+def _choices_list(choices: tuple[str, ...]):
+    def parse(text: str) -> list[str]:
+        names = _names_list(text)
+        bad = [n for n in names if n not in choices]
+        if bad:
+            raise argparse.ArgumentTypeError(f"{bad[0]!r} is not one of {', '.join(choices)}")
+        return names
+
+    return parse
+
+
+def _size(text: str) -> tuple[int, int]:
+    try:
+        w, h = (int(v) for v in text.lower().split("x"))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected WxH like 320x240, got {text!r}") from None
+    if not (16 <= w <= 4096 and 16 <= h <= 4096):
+        raise argparse.ArgumentTypeError(f"size must be 16..4096 per side, got {text!r}")
+    return w, h
 
 
 def cmd_tasks(args) -> int:
@@ -192,11 +252,91 @@ def cmd_train(args) -> int:
     return 0
 
 
+def cmd_sweep(args) -> int:
+    import jax
+
+    from mjx_skills.config import PRESETS, override
+    from mjx_skills.progress import Progress
+    from mjx_skills.sweep import cells, run_sweep
+    from mjx_skills.tasks import get_task
+
+    try:
+        get_task(args.task)
+        preset = args.preset or ("cpu" if jax.default_backend() == "cpu" else "gpu")
+        base = override(
+            PRESETS[preset],
+            task=args.task,
+            total_steps=args.steps,
+            **{"ppo.num_envs": args.num_envs},
+        )
+        grid = cells(args.obs, args.net, args.seeds)
+        for c in grid:
+            override(base, **{"env.obs": c.obs, "ppo.network": c.network}).validate(
+                len(jax.local_devices())
+            )
+    except ValueError as e:
+        raise UsageError(str(e)) from None
+    sweep_dir = args.sweep_dir or pathlib.Path("runs") / (
+        f"sweep-{args.task}-{time.strftime('%Y%m%d-%H%M%S')}"
+    )
+    print(f"sweep of {len(grid)} runs of {args.task} -> {sweep_dir}", flush=True)
+    with Progress(enabled=not args.quiet) as progress:
+        run_sweep(base, sweep_dir, grid, say=progress.say, reporter=progress.update)
+    print(f"done: {len(grid)} runs in {sweep_dir}")
+    return 0
+
+
+def cmd_plot(args) -> int:
+    from mjx_skills.plots import plot
+
+    try:
+        lines = plot(args.dirs, args.out, x=args.x, y=args.y)
+    except (ValueError, FileNotFoundError, KeyError) as e:
+        raise UsageError(str(e).strip("'\"")) from None
+    print(f"wrote {args.out} ({lines} line{'s' * (lines != 1)})")
+    return 0
+
+
+def cmd_render(args) -> int:
+    from mjx_skills.render import render_run
+
+    if args.out is None and args.sheet is None:
+        raise UsageError("render needs --out FILE.mp4|.gif and/or --sheet FILE.png")
+    try:
+        result = render_run(
+            args.run_dir,
+            args.out,
+            mu=args.mu,
+            episodes=args.episodes,
+            camera=args.camera,
+            every=args.every,
+            size=args.size,
+            sheet=args.sheet,
+        )
+    except ValueError as e:
+        raise UsageError(str(e)) from None
+    wrote = " and ".join(str(p) for p in (args.out, args.sheet) if p is not None)
+    print(
+        f"wrote {wrote}: {result['frames']} frames at {result['fps']:g} fps, "
+        f"success {sum(result['success'])}/{len(result['success'])}"
+    )
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     try:
         args = parser.parse_args(argv)
-        return {"train": cmd_train, "tasks": cmd_tasks}[args.command](args)
+        if args.command == "render":  # mujoco picks its GL backend when first imported
+            os.environ.setdefault("MUJOCO_GL", "egl")
+        commands = {
+            "train": cmd_train,
+            "tasks": cmd_tasks,
+            "sweep": cmd_sweep,
+            "plot": cmd_plot,
+            "render": cmd_render,
+        }
+        return commands[args.command](args)
     except SystemExit as e:  # --help
         return int(e.code or 0)
     except Exception as e:  # noqa: BLE001

@@ -20,16 +20,22 @@ and everything else is recomputed by the next step's forward pass anyway.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import functools
 import importlib.resources
+import io
 
 import jax
 import jax.numpy as jnp
 import mujoco
 import numpy as np
 from flax import struct
-from mujoco import mjx
+
+# mujoco.mjx prints "Failed to import warp" to stdout when the optional `warp` extra is
+# absent; that is expected on the CPU path, so keep it out of our output.
+with contextlib.redirect_stdout(io.StringIO()):
+    from mujoco import mjx
 
 from mjx_skills.robot import GO1, RobotIndex, RobotSpec, RobotState, robot_state
 from mjx_skills.task import Memory, Params, Task

@@ -20,14 +20,14 @@ import functools
 import jax
 import jax.numpy as jnp
 import optax
-from brax.training import types as brax_types
-from brax.training.acme import running_statistics
-from brax.training.agents.ppo import losses as ppo_losses
-from brax.training.agents.ppo import networks as ppo_networks
 from flax import struct
 from jax.sharding import Mesh
 from jax.sharding import PartitionSpec as P
 
+from mjx_skills.brax_parts import losses as ppo_losses
+from mjx_skills.brax_parts import networks as ppo_networks
+from mjx_skills.brax_parts import running_statistics
+from mjx_skills.brax_parts import types as brax_types
 from mjx_skills.curricula import threshold
 from mjx_skills.env import Env, EnvState, StepOutput
 

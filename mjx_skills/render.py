@@ -1,8 +1,9 @@
 """Look at a trained policy: roll it out in MJX and draw the frames with MuJoCo's renderer.
 
-The rollout uses the same `Env.step` as training (so what you see is what was learned);
-MuJoCo's renderer draws each frame from its qpos. Headless, set MUJOCO_GL=egl (or osmesa)
-before Python starts: mujoco picks its GL backend when it is imported.
+The rollout uses the same `Env.step` as training (what you see is what was learned);
+MuJoCo's renderer draws each frame from its qpos. Headless, MuJoCo needs MUJOCO_GL=egl
+(GPU, or Mesa on a CPU) or osmesa, set before mujoco is imported: the CLI sets egl
+unless you chose one.
 """
 
 from __future__ import annotations
@@ -13,14 +14,17 @@ import jax
 import jax.numpy as jnp
 import mujoco
 import numpy as np
-from brax.training.agents.ppo import networks as ppo_networks
+from PIL import Image, ImageDraw
 
 from mjx_skills import checkpoint, ppo
+from mjx_skills.brax_parts import networks as ppo_networks
 from mjx_skills.train import Run, load_run_config
+
+VIDEO_SUFFIXES = (".mp4", ".gif")
 
 
 def load_run(run_dir: pathlib.Path) -> tuple[Run, ppo.TrainState]:
-    """The run's config and its newest readable checkpoint (on the default device)."""
+    """The run's config and its newest readable checkpoint (on one device)."""
     run_dir = pathlib.Path(run_dir)
     config = load_run_config(run_dir)
     run = Run.build(config, devices=jax.local_devices()[:1])
@@ -28,28 +32,43 @@ def load_run(run_dir: pathlib.Path) -> tuple[Run, ppo.TrainState]:
     return run, restored.state
 
 
-def rollout(run: Run, state: ppo.TrainState, mu: float, steps: int | None = None, seed: int = 0):
-    """Deterministic policy in one env at `mu`: qpos [T+1, nq] and the step outputs."""
+def rollout(run: Run, state: ppo.TrainState, mu: float, episodes: int = 1, seed: int = 0):
+    """One episode in each of `episodes` envs at `mu`, deterministic policy.
+
+    Returns qpos [T+1, episodes, nq] over a whole episode length and the step outputs
+    [T, episodes]; an env's episode ends at its first `done`.
+    """
     env = run.env
-    steps = steps or env.task.episode_length
     policy = ppo_networks.make_inference_fn(run.networks)(
         (state.normalizer, state.params.policy), deterministic=True
     )
-    mu = jnp.full((1,), mu, jnp.float32)
-    env_state = jax.vmap(env.reset)(jax.random.split(jax.random.PRNGKey(seed), 1), mu)
+    mu = jnp.full((episodes,), mu, jnp.float32)
+    keys = jax.random.split(jax.random.PRNGKey(seed), episodes)
+    env_state = jax.vmap(env.reset)(keys, mu)
 
     @jax.jit
     def go(env_state):
         def one(s, _):
             action, _ = policy(s.obs, jax.random.PRNGKey(0))
             s, out = jax.vmap(env.step)(s, action, mu)
-            return s, (s.physics.qpos[0], out)
+            return s, (s.physics.qpos, out)
 
-        return jax.lax.scan(one, env_state, None, length=steps)
+        return jax.lax.scan(one, env_state, None, length=env.task.episode_length)
 
     _, (qpos, outs) = go(env_state)
-    qpos = np.concatenate([np.asarray(env_state.physics.qpos), np.asarray(qpos)])
+    qpos = np.concatenate([np.asarray(env_state.physics.qpos)[None], np.asarray(qpos)])
     return qpos, jax.device_get(outs)
+
+
+def episode_qpos(qpos: np.ndarray, done: np.ndarray) -> list[np.ndarray]:
+    """Cut each env's trajectory at the end of its first episode (the auto-reset after
+    `done` starts another one, which is not shown)."""
+    out = []
+    for e in range(qpos.shape[1]):
+        ends = np.flatnonzero(done[:, e])
+        last = ends[0] if ends.size else done.shape[0] - 1
+        out.append(qpos[: last + 1, e])  # qpos[t] is the state before step t
+    return out
 
 
 def frames(
@@ -60,6 +79,9 @@ def frames(
     size: tuple[int, int] = (320, 240),
 ) -> list[np.ndarray]:
     """RGB frames [H, W, 3] of every `every`-th qpos."""
+    if camera not in [model.camera(i).name for i in range(model.ncam)]:
+        names = ", ".join(model.camera(i).name for i in range(model.ncam))
+        raise ValueError(f"no camera {camera!r} in the scene; cameras: {names}")
     data = mujoco.MjData(model)
     width, height = size
     out = []
@@ -72,6 +94,15 @@ def frames(
     return out
 
 
+def caption(image: np.ndarray, text: str) -> np.ndarray:
+    """Draw `text` in the top-left corner of a frame."""
+    img = Image.fromarray(image)
+    draw = ImageDraw.Draw(img)
+    draw.rectangle((0, 0, 7 * len(text) + 8, 16), fill=(0, 0, 0))
+    draw.text((4, 2), text, fill=(255, 255, 255))
+    return np.asarray(img)
+
+
 def contact_sheet(images: list[np.ndarray], cols: int = 4) -> np.ndarray:
     """Tile equally sized frames into one image, row-major."""
     rows = -(-len(images) // cols)
@@ -81,3 +112,55 @@ def contact_sheet(images: list[np.ndarray], cols: int = 4) -> np.ndarray:
         r, k = divmod(i, cols)
         sheet[r * h : (r + 1) * h, k * w : (k + 1) * w] = img
     return sheet
+
+
+def write_video(path: pathlib.Path, images: list[np.ndarray], fps: float) -> None:
+    """GIF with Pillow, MP4 with imageio's bundled ffmpeg."""
+    path = pathlib.Path(path)
+    if path.suffix == ".gif":
+        pil = [Image.fromarray(i) for i in images]
+        pil[0].save(path, save_all=True, append_images=pil[1:], duration=1000 / fps, loop=0)
+    elif path.suffix == ".mp4":
+        import imageio.v2 as iio  # the ffmpeg binary ships in the imageio-ffmpeg wheel
+
+        iio.mimwrite(path, images, fps=fps, format="FFMPEG", macro_block_size=16)
+    else:
+        raise ValueError(f"video must end in {' or '.join(VIDEO_SUFFIXES)}, got {path.name}")
+
+
+def render_run(
+    run_dir: pathlib.Path,
+    out: pathlib.Path | None,
+    mu: float = 1.0,
+    episodes: int = 1,
+    camera: str = "track",
+    every: int = 4,
+    size: tuple[int, int] = (320, 240),
+    sheet: pathlib.Path | None = None,
+) -> dict:
+    """Render `episodes` episodes of a run's policy at `mu` to a video and/or a sheet."""
+    if not 0.0 <= mu <= 1.0:
+        raise ValueError(f"mu must be in [0, 1], got {mu}")
+    for p, ok in ((out, VIDEO_SUFFIXES), (sheet, (".png",))):
+        if p is not None and pathlib.Path(p).suffix not in ok:
+            raise ValueError(f"{p}: expected a {' or '.join(ok)} file")
+    run, state = load_run(run_dir)
+    qpos, outs = rollout(run, state, mu, episodes)
+    spec = run.env.task.curriculum
+    value = float(spec.value(mu))
+    images, successes = [], []
+    for e, q in enumerate(episode_qpos(qpos, np.asarray(outs.done))):
+        ends = np.flatnonzero(np.asarray(outs.done)[:, e])
+        successes.append(bool(np.asarray(outs.success)[ends[0], e]) if ends.size else False)
+        for k, img in enumerate(frames(run.env.mj_model, q, every, camera, size)):
+            t = k * every * run.env.dt
+            label = f"mu {mu:.2f}  {spec.quantity} {value:.3g} {spec.unit}  ep {e}  t {t:.2f}s"
+            images.append(caption(img, label))
+    fps = 1.0 / (every * run.env.dt)
+    if out is not None:
+        pathlib.Path(out).parent.mkdir(parents=True, exist_ok=True)
+        write_video(out, images, fps)
+    if sheet is not None:
+        step = max(1, len(images) // 12)
+        Image.fromarray(contact_sheet(images[::step][:12], cols=4)).save(sheet)
+    return {"frames": len(images), "fps": fps, "success": successes}

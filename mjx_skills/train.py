@@ -12,6 +12,7 @@ import dataclasses
 import functools
 import json
 import pathlib
+import shutil
 import signal
 import time
 from collections.abc import Callable
@@ -91,15 +92,29 @@ def _structural(config: TrainConfig) -> dict:
     return d
 
 
+def prepare_dir(path: pathlib.Path) -> None:
+    """Create `path` if needed and check that files can be written there, up front."""
+    probe = path / ".write-test"
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+        probe.write_text("ok")
+        probe.unlink()
+    except OSError as e:
+        raise RunDirError(f"cannot write to {path}: {e.strerror or e}") from None
+
+
 def prepare_run_dir(run_dir: pathlib.Path, config: TrainConfig) -> None:
     """Create a new run dir and write config.json; refuse one that holds a run."""
     if checkpoint.steps(run_dir) or (run_dir / logs.METRICS).exists():
         raise RunDirError(f"{run_dir} already holds a run; pass --resume {run_dir} to continue it")
+    created = not run_dir.exists()
+    prepare_dir(run_dir)
     try:
-        run_dir.mkdir(parents=True, exist_ok=True)
         (run_dir / logs.CONFIG).write_text(json.dumps(config.to_dict(), indent=2) + "\n")
     except OSError as e:
-        raise RunDirError(f"cannot write to run dir {run_dir}: {e.strerror or e}") from None
+        if created:
+            shutil.rmtree(run_dir, ignore_errors=True)
+        raise RunDirError(f"cannot write to {run_dir}: {e.strerror or e}") from None
 
 
 def load_run_config(run_dir: pathlib.Path) -> TrainConfig:
@@ -184,13 +199,17 @@ def train(
     row: dict = {}
 
     def save(it: int, wall_s: float) -> None:
-        meta = run.checkpoint_identity() | {
-            "iteration": it,
-            "env_steps": it * batch,
-            "wall_s": wall_s,
-        }
-        checkpoint.save(run_dir, it, state, meta, keep=config.keep_checkpoints)
-        logs.plot_curriculum(run_dir, spec.quantity, spec.unit)
+        progress = {"iteration": it, "env_steps": it * batch, "wall_s": wall_s}
+        meta = run.checkpoint_identity() | progress
+        try:
+            checkpoint.save(run_dir, it, state, meta, keep=config.keep_checkpoints)
+            logs.plot_curriculum(run_dir, spec.quantity, spec.unit)
+        except OSError as e:  # disk full, read-only, removed: keep what was saved before
+            saved = checkpoint.steps(run_dir)
+            last = f"the last good checkpoint is {saved[-1]}" if saved else "no checkpoint saved"
+            raise RunDirError(
+                f"cannot write checkpoint {it} to {run_dir}: {e.strerror or e}; {last}"
+            ) from None
 
     try:
         with stop_on_signals() as flag:

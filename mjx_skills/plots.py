@@ -1,0 +1,112 @@
+"""Curriculum curves across runs: the paper's Fig. 7 for any task.
+
+Reads the run dirs `train` writes (`config.json`, `metrics.jsonl`) or a sweep dir (its
+`sweep.json` lists the runs), groups runs that differ only by seed, and draws one line
+per group (the mean, with the min-max band over seeds), labelled like the paper:
+fo/ro (full/reduced observation) and sn/ln (small/large network).
+"""
+
+from __future__ import annotations
+
+import json
+import pathlib
+from collections import defaultdict
+
+import numpy as np
+
+from mjx_skills.logs import CONFIG, METRICS, read_metrics
+from mjx_skills.tasks import get_task
+
+SWEEP_INDEX = "sweep.json"
+X_AXES = {"env_steps": "environment steps", "wall_s": "wall-clock seconds"}
+Y_AXES = ("curriculum", "return", "success")
+
+
+def run_dirs(paths: list[pathlib.Path]) -> list[pathlib.Path]:
+    """Expand sweep dirs into their runs; keep run dirs; reject anything else."""
+    out = []
+    for p in map(pathlib.Path, paths):
+        if (p / SWEEP_INDEX).is_file():
+            index = json.loads((p / SWEEP_INDEX).read_text())
+            out += [p / r["run_dir"] for r in index["runs"]]
+        elif (p / CONFIG).is_file():
+            out.append(p)
+        else:
+            raise FileNotFoundError(f"{p} is neither a run dir (no {CONFIG}) nor a sweep dir")
+    return out
+
+
+def label(config: dict) -> str:
+    """fo-sn, ro-ln, ... (custom networks keep their sizes)."""
+    obs = {"full": "fo", "reduced": "ro"}[config["env"]["obs"]]
+    net = {"small": "sn", "large": "ln"}.get(config["ppo"]["network"], config["ppo"]["network"])
+    return f"{obs}-{net}"
+
+
+def y_value(row: dict, y: str, value_of) -> float | None:
+    if y == "curriculum":
+        return value_of(row["mu"])
+    key = {"return": "episode_return", "success": "eval/success_rate"}[y]
+    return row.get(key)
+
+
+def curves(dirs: list[pathlib.Path], x: str = "env_steps", y: str = "curriculum") -> dict:
+    """{label: (x grid, mean, min, max, n_seeds)}; runs of one label share a grid."""
+    if x not in X_AXES:
+        raise ValueError(f"x must be one of {sorted(X_AXES)}, got {x!r}")
+    if y not in Y_AXES:
+        raise ValueError(f"y must be one of {Y_AXES}, got {y!r}")
+    groups: dict[str, list[tuple[np.ndarray, np.ndarray]]] = defaultdict(list)
+    for d in dirs:
+        config = json.loads((d / CONFIG).read_text())
+        spec = get_task(config["task"]).curriculum
+        rows = [r for r in read_metrics(d) if y_value(r, y, spec.value) is not None]
+        if not rows:
+            continue
+        xs = np.array([r[x] for r in rows], float)
+        ys = np.array([float(y_value(r, y, spec.value)) for r in rows], float)
+        groups[label(config)].append((xs, ys))
+    out = {}
+    for name, runs in groups.items():
+        grid = np.linspace(0.0, min(xs[-1] for xs, _ in runs), 200)
+        stack = np.stack([np.interp(grid, xs, ys) for xs, ys in runs])
+        out[name] = (grid, stack.mean(0), stack.min(0), stack.max(0), len(runs))
+    return out
+
+
+def y_label(dirs: list[pathlib.Path], y: str) -> str:
+    if y != "curriculum":
+        return {"return": "mean episode return", "success": "eval success rate"}[y]
+    tasks = {json.loads((d / CONFIG).read_text())["task"] for d in dirs}
+    specs = {(get_task(t).curriculum.quantity, get_task(t).curriculum.unit) for t in tasks}
+    return "; ".join(f"{q} ({u})" for q, u in sorted(specs))
+
+
+def plot(
+    paths: list[pathlib.Path], out: pathlib.Path, x: str = "env_steps", y: str = "curriculum"
+) -> int:
+    """Draw the curves of `paths` to `out` (PNG). Returns the number of lines drawn."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    dirs = run_dirs(paths)
+    data = curves(dirs, x, y)
+    if not data:
+        raise ValueError(f"no {METRICS} rows to plot in {', '.join(map(str, paths))}")
+    fig, ax = plt.subplots(figsize=(6, 4), dpi=100)
+    for i, (name, (grid, mean, lo, hi, n)) in enumerate(sorted(data.items())):
+        ax.plot(grid, mean, color=f"C{i}", label=f"{name} ({n} seed{'s' * (n > 1)})")
+        if n > 1:
+            ax.fill_between(grid, lo, hi, color=f"C{i}", alpha=0.2, linewidth=0)
+    ax.set_xlabel(X_AXES[x])
+    ax.set_ylabel(y_label(dirs, y))
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    out = pathlib.Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out)
+    plt.close(fig)
+    return len(data)
