@@ -24,6 +24,7 @@ class TrainConfig:
     eval_every: int = 25  # iterations between evaluations (0: only at the end)
     eval_envs: int = 256
     checkpoint_every: int = 50  # iterations between checkpoints (and at the end)
+    checkpoint_minutes: float = 0.0  # also checkpoint when this much wall time passed (0: off)
     keep_checkpoints: int = 3
     mu_init: float = 0.0
     ppo: PPOConfig = PPOConfig()
@@ -38,6 +39,8 @@ class TrainConfig:
             raise ValueError(f"steps must be >= 1, got {self.total_steps}")
         if self.eval_every < 0 or self.checkpoint_every < 1 or self.keep_checkpoints < 1:
             raise ValueError("eval_every must be >= 0, checkpoint_every and keep >= 1")
+        if not self.checkpoint_minutes >= 0.0:
+            raise ValueError(f"checkpoint_minutes must be >= 0, got {self.checkpoint_minutes}")
         if self.eval_envs < 1:
             raise ValueError(f"eval_envs must be >= 1, got {self.eval_envs}")
         if not 0.0 <= self.mu_init <= 1.0:

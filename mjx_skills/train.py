@@ -87,7 +87,14 @@ def _build(task: str, ppo_cfg: ppo.PPOConfig, env_cfg, eval_envs: int, devices: 
 def _structural(config: TrainConfig) -> dict:
     """The config fields that shape the training state (others may change on resume)."""
     d = config.to_dict()
-    for k in ("total_steps", "eval_every", "checkpoint_every", "keep_checkpoints", "eval_envs"):
+    for k in (
+        "total_steps",
+        "eval_every",
+        "checkpoint_every",
+        "checkpoint_minutes",
+        "keep_checkpoints",
+        "eval_envs",
+    ):
         d.pop(k)
     return d
 
@@ -195,7 +202,7 @@ def train(
     start = int(state.iteration)
     total = config.iterations
     batch = config.ppo.env_steps_per_iteration
-    t_start = time.perf_counter()
+    t_start = last_save = time.perf_counter()
     row: dict = {}
 
     def save(it: int, wall_s: float) -> None:
@@ -228,6 +235,7 @@ def train(
                     "steps_per_s": batch / dt,
                     "mu": mu,
                     "curriculum_value": float(spec.value(mu)),
+                    spec.quantity.replace(" ", "_"): float(spec.value(mu)),  # e.g. target_speed
                     **metrics_row(metrics),
                 }
                 if it == start + 1:
@@ -238,8 +246,11 @@ def train(
                 log.write(row)
                 if reporter:
                     reporter(row | {"total_iterations": total})
-                if it % config.checkpoint_every == 0 or last:
+                minutes = (time.perf_counter() - last_save) / 60.0
+                timed = config.checkpoint_minutes and minutes >= config.checkpoint_minutes
+                if it % config.checkpoint_every == 0 or last or timed:
                     save(it, row["wall_s"])
+                    last_save = time.perf_counter()
                 if flag["stop"]:
                     say(f"{flag['stop']}: saved checkpoint at iteration {it} in {run_dir}")
                     break
