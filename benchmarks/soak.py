@@ -3,9 +3,9 @@ throughput and device memory stay steady (no growth).
 
     python benchmarks/soak.py [--minutes 8] [--num-envs 32768] [--out benchmarks/results/soak.json]
 
-The run stops itself with SIGTERM after `--minutes` (the trainer's own stop path: it saves
-a final checkpoint). Per minute of wall time it records the mean env steps/s and the
-device's bytes in use / peak bytes in use.
+The run stops itself with SIGTERM `--minutes` after its first iteration (compilation) has
+finished (the trainer's own stop path: it saves a final checkpoint). Per minute of wall
+time it records the mean env steps/s and the device's bytes in use / peak bytes in use.
 """
 
 from __future__ import annotations
@@ -52,10 +52,14 @@ def main() -> None:
     per_minute: dict[int, list] = defaultdict(list)
     t0 = time.perf_counter()
 
+    started: list[float] = []
+
     def report(row: dict) -> None:
-        if "compile_s" in row:
-            return  # the first iteration is compilation
-        minute = int((time.perf_counter() - t0) // 60)
+        if "compile_s" in row:  # the first iteration compiles: the soak clock starts after it
+            started.append(time.perf_counter())
+            threading.Timer(a.minutes * 60, lambda: os.kill(os.getpid(), signal.SIGTERM)).start()
+            return
+        minute = int((time.perf_counter() - started[0]) // 60)
         per_minute[minute].append((row["steps_per_s"], memory(), row["iteration"]))
 
     saves = []
@@ -66,7 +70,6 @@ def main() -> None:
         return save(*args, **kwargs)
 
     checkpoint.save = counting_save  # count every write (only the newest 3 are kept)
-    threading.Timer(a.minutes * 60, lambda: os.kill(os.getpid(), signal.SIGTERM)).start()
     last = train(config, run_dir, reporter=report, say=print)
     minutes = sorted(per_minute)
     summary = [
@@ -86,7 +89,8 @@ def main() -> None:
         "jax": jax.__version__,
         "task": a.task,
         "envs": a.num_envs,
-        "minutes": round((time.perf_counter() - t0) / 60, 2),
+        "minutes": round((time.perf_counter() - started[0]) / 60, 2),
+        "compile_s": round(started[0] - t0, 1),
         "iterations": last.get("iteration"),
         "env_steps": last.get("env_steps"),
         "checkpoints_written": len(saves),
