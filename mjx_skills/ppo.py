@@ -304,15 +304,12 @@ def make_iteration(env: Env, networks, optimizer, cfg: PPOConfig, mesh: Mesh):
             loss_fn, optimizer, ts.params, ts.opt_state, normalizer, data, k_sgd, cfg
         )
 
-        metrics = {
-            **totals,
+        means = {
             **{f"loss/{k}": v for k, v in losses.items()},
             **{f"reward/{k}": v.mean() for k, v in outs.terms.items()},
             "step_reward": outs.reward.mean(),
         }
-        metrics = jax.lax.pmean({k: v for k, v in metrics.items() if k not in totals}, AXIS) | {
-            k: metrics[k] for k in totals
-        }
+        metrics = totals | jax.lax.pmean(means, AXIS)  # totals are already summed
         new_state = TrainState(
             params=params,
             opt_state=opt_state,
