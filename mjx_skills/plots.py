@@ -3,7 +3,8 @@
 Reads the run dirs `train` writes (`config.json`, `metrics.jsonl`) or a sweep dir (its
 `sweep.json` lists the runs), groups runs that differ only by seed, and draws one line
 per group (the mean, with the min-max band over seeds), labelled like the paper:
-fo/ro (full/reduced observation) and sn/ln (small/large network).
+fo/ro (full/reduced observation) and sn/ln (small/large network), plus any other setting
+that tells two groups apart.
 """
 
 from __future__ import annotations
@@ -28,7 +29,10 @@ def run_dirs(paths: list[pathlib.Path]) -> list[pathlib.Path]:
     for p in map(pathlib.Path, paths):
         if (p / SWEEP_INDEX).is_file():
             index = json.loads((p / SWEEP_INDEX).read_text())
-            out += [p / r["run_dir"] for r in index["runs"]]
+            # cells a sweep in progress has not started yet have no config.json
+            out += [
+                p / r["run_dir"] for r in index["runs"] if (p / r["run_dir"] / CONFIG).is_file()
+            ]
         elif (p / CONFIG).is_file():
             out.append(p)
         else:
@@ -41,6 +45,27 @@ def label(config: dict) -> str:
     obs = {"full": "fo", "reduced": "ro"}[config["env"]["obs"]]
     net = {"small": "sn", "large": "ln"}.get(config["ppo"]["network"], config["ppo"]["network"])
     return f"{obs}-{net}"
+
+
+def _flat(d: dict, prefix: str = "") -> dict:
+    out = {}
+    for k, v in d.items():
+        out |= _flat(v, f"{prefix}{k}.") if isinstance(v, dict) else {f"{prefix}{k}": v}
+    return out
+
+
+def group_labels(configs: list[dict]) -> list[str]:
+    """One label per config: runs that differ only by seed share it; runs that differ in
+    more get the paper's label plus the settings that tell them apart."""
+    flat = [{k: v for k, v in _flat(c).items() if k != "seed"} for c in configs]
+    base = [label(c) for c in configs]
+    labels = []
+    for i, f in enumerate(flat):
+        rivals = [g for j, g in enumerate(flat) if base[j] == base[i] and g != f]
+        differing = sorted({k for g in rivals for k in f if g.get(k) != f[k]})
+        extra = " ".join(f"{k.rpartition('.')[2]}={f[k]}" for k in differing)
+        labels.append(f"{base[i]} {extra}" if extra else base[i])
+    return labels
 
 
 def y_value(row: dict, y: str, value_of) -> float | None:
@@ -57,18 +82,18 @@ def curves(dirs: list[pathlib.Path], x: str = "env_steps", y: str = "curriculum"
     if y not in Y_AXES:
         raise ValueError(f"y must be one of {Y_AXES}, got {y!r}")
     groups: dict[str, list[tuple[np.ndarray, np.ndarray]]] = defaultdict(list)
-    for d in dirs:
-        config = json.loads((d / CONFIG).read_text())
+    configs = [json.loads((d / CONFIG).read_text()) for d in dirs]
+    for d, config, name in zip(dirs, configs, group_labels(configs), strict=True):
         spec = get_task(config["task"]).curriculum
         rows = [r for r in read_metrics(d) if y_value(r, y, spec.value) is not None]
         if not rows:
             continue
         xs = np.array([r[x] for r in rows], float)
         ys = np.array([float(y_value(r, y, spec.value)) for r in rows], float)
-        groups[label(config)].append((xs, ys))
+        groups[name].append((xs, ys))
     out = {}
     for name, runs in groups.items():
-        grid = np.linspace(0.0, min(xs[-1] for xs, _ in runs), 200)
+        grid = np.linspace(max(xs[0] for xs, _ in runs), min(xs[-1] for xs, _ in runs), 200)
         stack = np.stack([np.interp(grid, xs, ys) for xs, ys in runs])
         out[name] = (grid, stack.mean(0), stack.min(0), stack.max(0), len(runs))
     return out

@@ -38,26 +38,45 @@ def rollout(run: Run, state: ppo.TrainState, mu: float, episodes: int = 1, seed:
     Returns qpos [T+1, episodes, nq] over a whole episode length and the step outputs
     [T, episodes]; an env's episode ends at its first `done`.
     """
-    env = run.env
-    policy = ppo_networks.make_inference_fn(run.networks)(
-        (state.normalizer, state.params.policy), deterministic=True
-    )
     mu = jnp.full((episodes,), mu, jnp.float32)
     keys = jax.random.split(jax.random.PRNGKey(seed), episodes)
-    env_state = jax.vmap(env.reset)(keys, mu)
+    env_state = jax.vmap(run.env.reset)(keys, mu)
+    qpos, outs = _episode_scan(run.env, run.networks)(
+        state.normalizer, state.params.policy, env_state, mu
+    )
+    qpos = np.concatenate([np.asarray(env_state.physics.qpos)[None], np.asarray(qpos)])
+    return qpos, jax.device_get(outs)
+
+
+_SCANS: dict = {}
+
+
+def _episode_scan(env, networks):
+    """Jitted deterministic rollout over one episode length; parameters are arguments, so
+    one compile serves every checkpoint of runs of the same shape (`Run.build` hands out
+    the same env and networks objects for those)."""
+    key = (id(env), id(networks))
+    if key not in _SCANS:
+        _SCANS[key] = (env, networks, _make_episode_scan(env, networks))  # keeps ids alive
+    return _SCANS[key][2]
+
+
+def _make_episode_scan(env, networks):
+    make_policy = ppo_networks.make_inference_fn(networks)
 
     @jax.jit
-    def go(env_state):
+    def go(normalizer, policy_params, env_state, mu):
+        policy = make_policy((normalizer, policy_params), deterministic=True)
+
         def one(s, _):
             action, _ = policy(s.obs, jax.random.PRNGKey(0))
             s, out = jax.vmap(env.step)(s, action, mu)
             return s, (s.physics.qpos, out)
 
-        return jax.lax.scan(one, env_state, None, length=env.task.episode_length)
+        _, (qpos, outs) = jax.lax.scan(one, env_state, None, length=env.task.episode_length)
+        return qpos, outs
 
-    _, (qpos, outs) = go(env_state)
-    qpos = np.concatenate([np.asarray(env_state.physics.qpos)[None], np.asarray(qpos)])
-    return qpos, jax.device_get(outs)
+    return go
 
 
 def episode_qpos(qpos: np.ndarray, done: np.ndarray) -> list[np.ndarray]:
@@ -154,13 +173,14 @@ def render_run(
         successes.append(bool(np.asarray(outs.success)[ends[0], e]) if ends.size else False)
         for k, img in enumerate(frames(run.env.mj_model, q, every, camera, size)):
             t = k * every * run.env.dt
-            label = f"mu {mu:.2f}  {spec.quantity} {value:.3g} {spec.unit}  ep {e}  t {t:.2f}s"
+            label = f"mu {mu:.2f} | {value:.3g} {spec.unit} | ep {e} | {t:.2f} s"
             images.append(caption(img, label))
     fps = 1.0 / (every * run.env.dt)
     if out is not None:
         pathlib.Path(out).parent.mkdir(parents=True, exist_ok=True)
         write_video(out, images, fps)
     if sheet is not None:
+        pathlib.Path(sheet).parent.mkdir(parents=True, exist_ok=True)
         step = max(1, len(images) // 12)
         Image.fromarray(contact_sheet(images[::step][:12], cols=4)).save(sheet)
     return {"frames": len(images), "fps": fps, "success": successes}

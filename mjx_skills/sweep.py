@@ -11,6 +11,7 @@ import dataclasses
 import itertools
 import json
 import pathlib
+import shutil
 from collections.abc import Callable
 
 from mjx_skills import checkpoint
@@ -79,6 +80,8 @@ def run_sweep(
             rows.append({})
         else:
             say(f"[{i}/{len(grid)}] {cell.run_dir()}")
+            if not saved and run_dir.exists():  # crashed before its first checkpoint
+                shutil.rmtree(run_dir)
             rows.append(train(config, run_dir, resume=bool(saved), say=say, **train_kwargs))
         done.add(cell.run_dir())
         _write_index(sweep_dir, base, grid, done)
