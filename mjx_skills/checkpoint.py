@@ -9,8 +9,12 @@ Restoring walks from the newest step back and skips any that cannot be read.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
+import gc
 import pathlib
+import sys
+import time
 from typing import Any
 
 import jax
@@ -29,7 +33,8 @@ class Restored:
     state: Any
     meta: dict
     step: int
-    skipped: list[str]  # "step N: why" for newer checkpoints that could not be used
+    skipped: list[str]  # "folder: why" for newer checkpoints that could not be used
+    skipped_steps: list[int]
 
 
 def _manager(run_dir: pathlib.Path, keep: int = 3) -> ocp.CheckpointManager:
@@ -41,7 +46,7 @@ def _manager(run_dir: pathlib.Path, keep: int = 3) -> ocp.CheckpointManager:
 
 def steps(run_dir: pathlib.Path) -> list[int]:
     """Completed checkpoint steps in a run dir, oldest first."""
-    root = run_dir / CHECKPOINT_DIR
+    root = pathlib.Path(run_dir) / CHECKPOINT_DIR
     if not root.is_dir():
         return []
     return sorted(int(p.name) for p in root.iterdir() if p.name.isdigit() and p.is_dir())
@@ -50,7 +55,7 @@ def steps(run_dir: pathlib.Path) -> list[int]:
 def save(run_dir: pathlib.Path, step: int, state: Any, meta: dict, keep: int = 3) -> None:
     """Write `state` (fetched to host memory first) and `meta` as checkpoint `step`."""
     host_state = jax.device_get(state)
-    manager = _manager(run_dir, keep)
+    manager = _manager(pathlib.Path(run_dir), keep)
     manager.save(
         step,
         args=ocp.args.Composite(
@@ -62,52 +67,103 @@ def save(run_dir: pathlib.Path, step: int, state: Any, meta: dict, keep: int = 3
     manager.close()
 
 
-def _restore_step(manager, step: int, template: Any) -> tuple[Any, dict]:
+def _read_meta(manager, step: int) -> dict:
+    return manager.restore(step, args=ocp.args.Composite(meta=ocp.args.JsonRestore())).meta
+
+
+def _read_state(manager, step: int, template: Any) -> Any:
     restore_args = jax.tree.map(lambda _: ocp.RestoreArgs(restore_type=np.ndarray), template)
     restored = manager.restore(
         step,
         args=ocp.args.Composite(
-            state=ocp.args.PyTreeRestore(item=template, restore_args=restore_args),
-            meta=ocp.args.JsonRestore(),
+            state=ocp.args.PyTreeRestore(item=template, restore_args=restore_args)
         ),
     )
-    state, meta = restored.state, restored.meta
+    state = restored.state
     want = jax.tree.map(lambda x: (np.shape(x), np.asarray(x).dtype), template)
     got = jax.tree.map(lambda x: (np.shape(x), np.asarray(x).dtype), state)
     if jax.tree.structure(want) != jax.tree.structure(got) or want != got:
         raise CheckpointError("its arrays do not match this config's shapes")
-    return state, meta
+    return state
+
+
+@contextlib.contextmanager
+def _quiet_event_loop_errors():
+    """Reading damaged chunks makes tensorstore's background callbacks raise 'Event loop
+    is closed' after orbax is done; they are noise (the failure was already reported)."""
+    previous = sys.unraisablehook
+
+    def hook(unraisable):
+        if not (
+            isinstance(unraisable.exc_value, RuntimeError)
+            and "Event loop is closed" in str(unraisable.exc_value)
+        ):
+            previous(unraisable)
+
+    sys.unraisablehook = hook
+    try:
+        yield
+    finally:
+        gc.collect()  # let the stray callbacks fire while the hook is still in place
+        sys.unraisablehook = previous
+
+
+def _reason(e: Exception) -> str:
+    text = str(e).strip()
+    return (text.splitlines()[0] if text else type(e).__name__)[:160]
 
 
 def restore_latest(run_dir: pathlib.Path, template: Any, expect: dict | None = None) -> Restored:
     """Restore the newest readable checkpoint whose meta matches `expect` (a subset).
 
-    `template` is a state of the right structure (host or device arrays). Raises
-    `CheckpointError` naming the folder and why when none can be used.
+    `template` is a state of the right structure (host or device arrays). A checkpoint
+    whose meta says it belongs to another run raises at once (it is no damage to skip);
+    unreadable ones are skipped and listed. Raises `CheckpointError` naming the folder
+    and why when none can be used.
     """
+    run_dir = pathlib.Path(run_dir)
     found = steps(run_dir)
     if not found:
         raise CheckpointError(f"no checkpoint in {run_dir / CHECKPOINT_DIR}")
     template = jax.device_get(template)
     manager = _manager(run_dir)
     skipped: list[str] = []
+    skipped_steps: list[int] = []
     try:
-        for step in reversed(found):
-            where = run_dir / CHECKPOINT_DIR / str(step)
-            try:
-                state, meta = _restore_step(manager, step, template)
-            except Exception as e:  # noqa: BLE001  (orbax raises many kinds on bad files)
-                reason = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
-                skipped.append(f"{where}: unreadable ({reason[:160]})")
-                continue
-            mismatch = [
-                f"{k}={meta.get(k)!r}, expected {v!r}"
-                for k, v in (expect or {}).items()
-                if meta.get(k) != v
-            ]
-            if mismatch:
-                raise CheckpointError(f"{where} is from another run: {'; '.join(mismatch)}")
-            return Restored(state=state, meta=meta, step=step, skipped=skipped)
+        with _quiet_event_loop_errors():
+            for step in reversed(found):
+                where = run_dir / CHECKPOINT_DIR / str(step)
+                try:
+                    meta = _read_meta(manager, step)
+                except Exception as e:  # noqa: BLE001  (orbax raises many kinds on bad files)
+                    skipped.append(f"{where}: unreadable ({_reason(e)})")
+                    skipped_steps.append(step)
+                    continue
+                mismatch = [
+                    f"{k}={meta.get(k)!r}, expected {v!r}"
+                    for k, v in (expect or {}).items()
+                    if meta.get(k) != v
+                ]
+                if mismatch:
+                    raise CheckpointError(f"{where} is from another run: {'; '.join(mismatch)}")
+                try:
+                    state = _read_state(manager, step, template)
+                except Exception as e:  # noqa: BLE001
+                    skipped.append(f"{where}: unreadable ({_reason(e)})")
+                    skipped_steps.append(step)
+                    continue
+                return Restored(
+                    state=state, meta=meta, step=step, skipped=skipped, skipped_steps=skipped_steps
+                )
     finally:
         manager.close()
     raise CheckpointError("no readable checkpoint: " + "; ".join(skipped))
+
+
+def set_aside(run_dir: pathlib.Path, step: int) -> pathlib.Path:
+    """Move a damaged checkpoint out of the way (kept, renamed), so that the resumed run
+    can write that step again."""
+    src = run_dir / CHECKPOINT_DIR / str(step)
+    dst = run_dir / CHECKPOINT_DIR / f"damaged-{step}-{int(time.time())}"
+    src.rename(dst)
+    return dst

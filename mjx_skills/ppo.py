@@ -178,8 +178,12 @@ def shard_state(state: TrainState, mesh: Mesh) -> TrainState:
         state_specs(state),
         is_leaf=lambda x: isinstance(x, P),
     )
+    # jnp.asarray(x, dtype) drops weak types, so a fresh and a restored state (numpy has
+    # none) give the jitted iteration the same signature: no recompile on resume.
     return jax.tree.map(
-        lambda sharding, sub: jax.tree.map(lambda x: jax.device_put(x, sharding), sub),
+        lambda sharding, sub: jax.tree.map(
+            lambda x: jax.device_put(jnp.asarray(x, jnp.asarray(x).dtype), sharding), sub
+        ),
         shardings,
         state,
         is_leaf=lambda x: isinstance(x, jax.sharding.NamedSharding),

@@ -58,7 +58,8 @@ class Progress:
             self._bar.__exit__(*exc)
 
     def say(self, text: str) -> None:
-        (self._bar.console if self._bar else self.console).print(text, highlight=False)
+        console = self._bar.console if self._bar else self.console
+        console.print(text, highlight=False, soft_wrap=True)
 
     def update(self, row: dict) -> None:
         if not self.enabled:

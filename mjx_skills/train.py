@@ -65,8 +65,9 @@ class Run:
     def eval_row(self, state: ppo.TrainState) -> dict:
         key = jax.random.fold_in(jax.random.PRNGKey(self.config.seed + 1), state.iteration)
         row = {}
-        for prefix, mu in (("eval", state.curriculum.mu), ("eval_mu1", jnp.ones(()))):
-            m = jax.device_get(self.evaluate(state.params, state.normalizer, jnp.mean(mu), key))
+        current = float(jnp.mean(state.curriculum.mu))
+        for prefix, mu in (("eval", current), ("eval_mu1", 1.0)):  # same signature: one compile
+            m = jax.device_get(self.evaluate(state.params, state.normalizer, jnp.float32(mu), key))
             row |= {f"{prefix}/{k}": float(v) for k, v in m.items()}
         return row
 
@@ -164,6 +165,7 @@ def metrics_row(metrics: dict) -> dict:
         "episode_length": per_episode("length_sum"),
         "terminated": float(metrics["terminated"]),
         "diverged": float(metrics["diverged"]),
+        "step_reward": float(metrics["step_reward"]),
         **{k: float(v) for k, v in metrics.items() if "/" in k},
     }
 
@@ -188,8 +190,9 @@ def train(
     wall_offset = 0.0
     if resume:
         restored = checkpoint.restore_latest(run_dir, state, expect=run.checkpoint_identity())
-        for line in restored.skipped:
-            say(f"skipping checkpoint {line}")
+        for line, step in zip(restored.skipped, restored.skipped_steps, strict=True):
+            moved = checkpoint.set_aside(run_dir, step)
+            say(f"skipping checkpoint {line}; moved to {moved.name}")
         state = ppo.shard_state(restored.state, run.mesh)
         wall_offset = float(restored.meta.get("wall_s", 0.0))
         say(f"resumed {run_dir} at iteration {restored.step}")

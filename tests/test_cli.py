@@ -1,0 +1,222 @@
+"""The command line: bad input gets exit code 2 and one stderr line, never a traceback,
+and never leaves a half-written run dir behind. `tasks` lists the tasks.
+
+Everything here runs `mjx_skills.cli.main` in-process and stops before anything is
+compiled, except one subprocess test of the installed console script.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import subprocess
+import sys
+
+import pytest
+
+from mjx_skills.cli import main
+from mjx_skills.config import PRESETS, override
+
+ERROR_PREFIX = "mjx-skills: error:"
+
+
+@pytest.fixture(autouse=True)
+def in_tmp(tmp_path, monkeypatch):
+    """Run from an empty dir, so a default run dir (runs/...) would show up here."""
+    monkeypatch.chdir(tmp_path)
+    return tmp_path
+
+
+def listing(path) -> list[str]:
+    return sorted(str(p.relative_to(path)) for p in path.rglob("*"))
+
+
+def usage_error(capsys, argv: list[str]) -> str:
+    """Run the CLI, check it failed as a usage error and return the message."""
+    rc = main(argv)
+    out, err = capsys.readouterr()
+    assert rc == 2, (rc, out, err)
+    assert "Traceback" not in out + err
+    lines = err.splitlines()
+    assert len(lines) == 1, err
+    assert lines[0].startswith(ERROR_PREFIX), err
+    return lines[0]
+
+
+def tiny_run_dir(path, **fields):
+    """A run dir with a config.json (of the tiny preset) and nothing else."""
+    path.mkdir(parents=True)
+    config = override(PRESETS["tiny"], **fields)
+    (path / "config.json").write_text(json.dumps(config.to_dict(), indent=2) + "\n")
+    return path
+
+
+@pytest.mark.parametrize(
+    "args, words",
+    [
+        (["nosuchtask"], "unknown task 'nosuchtask'"),
+        (["locomotion", "--num-envs", "-4"], "--num-envs"),
+        (["locomotion", "--num-envs", "0"], "--num-envs"),
+        # tiny has 2 minibatches: 15 envs do not split into them
+        (["locomotion", "--preset", "tiny", "--num-envs", "15"], "num_minibatches"),
+        (["locomotion", "--obs", "bogus"], "--obs"),
+        (["locomotion", "--net", "bogus"], "network"),
+        (["locomotion", "--steps", "abc"], "--steps"),
+        (["locomotion", "--learning-rate", "nan"], "--learning-rate"),
+        (["locomotion", "--learning-rate", "2"], "learning_rate"),
+        (["locomotion", "--seed", "-1"], "--seed"),
+        (["locomotion", "--mu-init", "1.5"], "mu_init"),
+        (["locomotion", "--filter-cutoff", "8"], "filter cutoff"),
+        (["locomotion", "--devices", "64"], "--devices"),
+        (["locomotion", "--preset", "huge"], "--preset"),
+        (["locomotion", "--no-such-flag"], "--no-such-flag"),
+        ([], "TASK"),
+    ],
+)
+def test_bad_train_arguments(capsys, in_tmp, args, words):
+    run_dir = in_tmp / "run"
+    line = usage_error(capsys, ["train", *args, "--run-dir", str(run_dir)])
+    assert words in line
+    assert listing(in_tmp) == []  # no run dir, no runs/
+
+
+def test_no_command(capsys, in_tmp):
+    usage_error(capsys, [])
+    usage_error(capsys, ["nosuchcommand"])
+    assert listing(in_tmp) == []
+
+
+def test_help_exits_zero(capsys):
+    assert main(["--help"]) == 0
+    assert "train" in capsys.readouterr().out
+
+
+def test_resume_missing_dir(capsys, in_tmp):
+    missing = in_tmp / "nonexistent"
+    line = usage_error(capsys, ["train", "--resume", str(missing)])
+    assert str(missing) in line
+    assert not missing.exists()
+    line = usage_error(capsys, ["train", "--resume", "/nonexistent"])
+    assert "/nonexistent" in line
+    assert not os.path.exists("/nonexistent")
+
+
+def test_resume_without_checkpoints(capsys, in_tmp):
+    run_dir = tiny_run_dir(in_tmp / "run")
+    before = listing(run_dir)
+    line = usage_error(capsys, ["train", "--resume", str(run_dir)])
+    assert "no checkpoint" in line and str(run_dir) in line
+    assert listing(run_dir) == before
+
+
+def test_resume_unreadable_config(capsys, in_tmp):
+    run_dir = in_tmp / "run"
+    run_dir.mkdir()
+    (run_dir / "config.json").write_text("{not json")
+    line = usage_error(capsys, ["train", "--resume", str(run_dir)])
+    assert "config.json" in line
+    assert listing(run_dir) == ["config.json"]
+
+
+@pytest.mark.parametrize(
+    "args, words",
+    [
+        (["--obs", "reduced"], "cannot change env.obs"),
+        (["--num-envs", "32"], "cannot change ppo.num_envs"),
+        (["--seed", "3"], "cannot change seed"),
+    ],
+)
+def test_resume_cannot_change_structure(capsys, in_tmp, args, words):
+    run_dir = tiny_run_dir(in_tmp / "run")
+    before = listing(run_dir)
+    line = usage_error(capsys, ["train", "--resume", str(run_dir), *args])
+    assert words in line
+    assert listing(run_dir) == before
+
+
+def test_resume_other_task(capsys, in_tmp):
+    run_dir = tiny_run_dir(in_tmp / "run")
+    line = usage_error(capsys, ["train", "backflip", "--resume", str(run_dir)])
+    assert "'locomotion' run" in line
+
+
+def test_existing_run_dir_needs_resume(capsys, in_tmp):
+    run_dir = tiny_run_dir(in_tmp / "run")
+    (run_dir / "metrics.jsonl").write_text('{"iteration": 1, "env_steps": 256}\n')
+    before = {p: (run_dir / p).read_bytes() for p in listing(run_dir)}
+    line = usage_error(
+        capsys, ["train", "locomotion", "--preset", "tiny", "--run-dir", str(run_dir)]
+    )
+    assert "--resume" in line
+    assert {p: (run_dir / p).read_bytes() for p in listing(run_dir)} == before
+
+
+def test_run_dir_is_a_file(capsys, in_tmp):
+    blocker = in_tmp / "file"
+    blocker.write_text("not a dir")
+    for run_dir in (blocker, blocker / "run"):
+        line = usage_error(
+            capsys, ["train", "locomotion", "--preset", "tiny", "--run-dir", str(run_dir)]
+        )
+        assert f"cannot write to {run_dir}" in line
+    assert listing(in_tmp) == ["file"]
+    assert blocker.read_text() == "not a dir"
+
+
+@pytest.mark.skipif(
+    hasattr(os, "geteuid") and os.geteuid() == 0, reason="root ignores file permissions"
+)
+def test_run_dir_not_writable(capsys, in_tmp):
+    locked = in_tmp / "locked"
+    locked.mkdir()
+    locked.chmod(0o500)
+    try:
+        run_dir = locked / "run"
+        line = usage_error(
+            capsys, ["train", "locomotion", "--preset", "tiny", "--run-dir", str(run_dir)]
+        )
+        assert "cannot write to" in line
+        assert not run_dir.exists()
+    finally:
+        locked.chmod(0o700)
+
+
+def test_tasks_json(capsys):
+    assert main(["tasks", "--json"]) == 0
+    out, err = capsys.readouterr()
+    tasks = json.loads(out)
+    assert isinstance(tasks, list) and tasks
+    for t in tasks:
+        assert {"name", "curriculum", "description"} <= set(t)
+        assert all(isinstance(t[k], str) and t[k] for k in ("name", "curriculum", "description"))
+    assert "locomotion" in [t["name"] for t in tasks]
+    assert err == ""
+
+
+def test_tasks_text(capsys):
+    assert main(["tasks"]) == 0
+    out, _ = capsys.readouterr()
+    assert "locomotion" in out
+    assert "curriculum" in out
+
+
+def test_console_script(tmp_path):
+    exe = shutil.which("mjx-skills") or os.path.join(os.path.dirname(sys.executable), "mjx-skills")
+    assert os.path.exists(exe), "the mjx-skills console script is not installed"
+
+    done = subprocess.run(
+        [exe, "tasks", "--json"], capture_output=True, text=True, timeout=120, cwd=tmp_path
+    )
+    assert done.returncode == 0, done.stderr
+    assert "locomotion" in [t["name"] for t in json.loads(done.stdout)]
+
+    done = subprocess.run(
+        [exe, "train", "nosuchtask"], capture_output=True, text=True, timeout=120, cwd=tmp_path
+    )
+    assert done.returncode == 2, done.stderr
+    assert "Traceback" not in done.stdout + done.stderr
+    lines = done.stderr.splitlines()
+    assert len(lines) == 1, done.stderr
+    assert lines[-1].startswith(ERROR_PREFIX) and "nosuchtask" in lines[-1]
+    assert list(tmp_path.iterdir()) == []

@@ -1,0 +1,488 @@
+"""Training end to end on CPU: exact resume, damaged checkpoints, learning, data
+parallelism and SIGTERM.
+
+All in-process tests share one tiny config (the `tiny` preset's shapes), so the PPO
+iteration and the evaluator compile once for the whole module (`Run.build` caches them
+per shape; seed, total_steps, eval_every and checkpoint_every are not part of the shape;
+resuming compiles them once more, see test_restored_state_matches_the_compiled_signature).
+The CLI subprocess runs the same shapes, so it finds them in the persistent compilation
+cache that conftest.py sets up. The data-parallel test compiles its own (2 devices).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+import pathlib
+import pickle
+import re
+import shutil
+import signal
+import subprocess
+import sys
+import textwrap
+import time
+
+import jax
+import numpy as np
+import pytest
+
+from mjx_skills import checkpoint, logs, ppo
+from mjx_skills.checkpoint import CheckpointError
+from mjx_skills.config import PRESETS, override
+from mjx_skills.tasks import get_task
+from mjx_skills.train import Run, train
+
+# Damaged checkpoints make orbax's background callbacks raise "Event loop is closed"
+# (test_damaged_checkpoint_restores_quietly); pytest would report each as a warning.
+pytestmark = pytest.mark.filterwarnings(
+    "ignore:(?s).*Event loop is closed:pytest.PytestUnraisableExceptionWarning"
+)
+
+ITERATIONS = 6
+VOLATILE = {"wall_s", "steps_per_s", "compile_s"}  # timings differ between runs
+
+
+def quiet(_line: str) -> None:
+    pass
+
+
+@pytest.fixture(scope="module")
+def cfg():
+    """The tiny preset (16 envs, unroll 16, 2 minibatches, 2 epochs, 4 eval envs) for
+    6 iterations, a checkpoint every 2, evaluation only at the end."""
+    base = PRESETS["tiny"]
+    assert (base.ppo.num_envs, base.ppo.unroll_length, base.eval_envs) == (16, 16, 4)
+    return override(
+        base,
+        total_steps=ITERATIONS * base.ppo.env_steps_per_iteration,
+        eval_every=0,
+        checkpoint_every=2,
+    )
+
+
+@pytest.fixture(scope="module")
+def template(cfg):
+    return Run.build(cfg).initial_state()
+
+
+@pytest.fixture(scope="module")
+def run_a(cfg, tmp_path_factory):
+    """One uninterrupted run: checkpoints at 2, 4 and 6."""
+    run_dir = tmp_path_factory.mktemp("run_a")
+    row = train(cfg, run_dir, say=quiet)
+    assert row["iteration"] == ITERATIONS
+    assert checkpoint.steps(run_dir) == [2, 4, 6]
+    return run_dir
+
+
+@pytest.fixture
+def copy_a(run_a, tmp_path):
+    """A copy of run A to damage."""
+    return pathlib.Path(shutil.copytree(run_a, tmp_path / "run"))
+
+
+def leaves(tree) -> dict[str, np.ndarray]:
+    flat, _ = jax.tree_util.tree_flatten_with_path(jax.device_get(tree))
+    return {jax.tree_util.keystr(path): np.asarray(x) for path, x in flat}
+
+
+def assert_bit_identical(a, b, what: str) -> None:
+    la, lb = leaves(a), leaves(b)
+    assert la.keys() == lb.keys(), what
+    assert la, what
+    for k in la:
+        x, y = la[k], lb[k]
+        assert (x.dtype, x.shape) == (y.dtype, y.shape), f"{what}{k}"
+        assert x.tobytes() == y.tobytes(), f"{what}{k} differs"  # NaN-safe, bit-exact
+
+
+def stable(row: dict, keep_eval: bool) -> dict:
+    return {
+        k: v
+        for k, v in row.items()
+        if k not in VOLATILE and (keep_eval or not k.startswith("eval"))
+    }
+
+
+def damage(step_dir, mode: str) -> None:
+    """Corrupt the state of one checkpoint in place."""
+    files = [p for p in (step_dir / "state").rglob("*") if p.is_file()]
+    data = [p for p in files if "d" in p.relative_to(step_dir / "state").parts[:-1]]
+    assert data, f"no array data files in {step_dir}"
+    if mode == "truncate":  # every array chunk cut to nothing
+        for p in data:
+            p.write_bytes(b"")
+    elif mode == "garbage":  # every file of the state overwritten
+        for p in files:
+            p.write_bytes(b"\x00not a checkpoint\xff" * 4)
+    elif mode == "flip":  # bytes flipped inside every array chunk
+        for p in data:
+            b = bytearray(p.read_bytes())
+            for i in range(len(b) // 3, min(len(b), len(b) // 3 + 64)):
+                b[i] ^= 0xFF
+            p.write_bytes(bytes(b))
+    else:
+        raise ValueError(mode)
+
+
+# --- checkpoint round trip and exact resume ----------------------------------------------
+
+
+def test_stop_and_resume_is_bit_exact(cfg, template, run_a, tmp_path):
+    run_b = tmp_path / "run_b"
+    row = train(cfg, run_b, stop_after=2, say=quiet)
+    assert row["iteration"] == 2 and checkpoint.steps(run_b) == [2]
+    said = []
+    row = train(cfg, run_b, resume=True, stop_after=2, say=said.append)
+    assert row["iteration"] == 4 and checkpoint.steps(run_b) == [2, 4]
+    assert any("resumed" in s and "iteration 2" in s for s in said), said
+    row = train(cfg, run_b, resume=True, say=quiet)
+    assert row["iteration"] == ITERATIONS and checkpoint.steps(run_b) == [2, 4, 6]
+
+    a = checkpoint.restore_latest(run_a, template)
+    b = checkpoint.restore_latest(run_b, template)
+    assert a.step == b.step == ITERATIONS and a.skipped == b.skipped == []
+    assert a.meta["iteration"] == b.meta["iteration"] == ITERATIONS
+    assert a.meta["env_steps"] == ITERATIONS * cfg.ppo.env_steps_per_iteration
+    assert int(b.state.iteration) == ITERATIONS
+    for field in dataclasses.fields(ppo.TrainState):
+        name = field.name
+        assert_bit_identical(getattr(a.state, name), getattr(b.state, name), name)
+    # spelled out: the curriculum and the RNG are part of what must match
+    assert_bit_identical(a.state.curriculum.mu, b.state.curriculum.mu, "curriculum.mu")
+    assert_bit_identical(a.state.key, b.state.key, "key")
+    # ... and the run really moved away from its initial state
+    moved = zip(leaves(a.state.params).values(), leaves(template.params).values(), strict=True)
+    assert any(x.tobytes() != y.tobytes() for x, y in moved)
+
+    rows_a, rows_b = logs.read_metrics(run_a), logs.read_metrics(run_b)
+    assert [r["iteration"] for r in rows_a] == list(range(1, ITERATIONS + 1))
+    assert [r["iteration"] for r in rows_b] == list(range(1, ITERATIONS + 1))
+    for ra, rb in zip(rows_a, rows_b, strict=True):
+        last = ra["iteration"] == ITERATIONS
+        assert stable(ra, keep_eval=last) == stable(rb, keep_eval=last), ra["iteration"]
+    assert "eval/return" in rows_a[-1]
+
+    # resuming a finished run trains nothing and keeps the log as it is
+    assert train(cfg, run_b, resume=True, say=quiet) == {}
+    assert logs.read_metrics(run_b) == rows_b
+    assert checkpoint.steps(run_b) == [2, 4, 6]
+
+
+def test_restored_state_matches_the_compiled_signature(cfg, template, run_a):
+    restored = checkpoint.restore_latest(run_a, template)
+    state = ppo.shard_state(restored.state, Run.build(cfg).mesh)
+
+    def avals(tree) -> dict:
+        flat, _ = jax.tree_util.tree_flatten_with_path(tree)
+        return {jax.tree_util.keystr(p): (x.dtype, x.shape, x.weak_type) for p, x in flat}
+
+    fresh, resumed = avals(template), avals(state)
+    assert {k: (fresh[k], resumed[k]) for k in fresh if fresh[k] != resumed[k]} == {}
+
+
+# --- damaged, missing and foreign checkpoints ------------------------------------------
+
+
+@pytest.mark.parametrize("mode", ["truncate", "garbage"])
+def test_damaged_newest_checkpoint_is_skipped(cfg, template, copy_a, mode):
+    damage(copy_a / "checkpoints" / "6", mode)
+    expect = Run.build(cfg).checkpoint_identity()
+    restored = checkpoint.restore_latest(copy_a, template, expect=expect)
+    assert restored.step == 4
+    assert restored.meta["iteration"] == 4
+    assert int(restored.state.iteration) == 4
+    assert len(restored.skipped) == 1
+    assert str(copy_a / "checkpoints" / "6") in restored.skipped[0]
+    assert "unreadable" in restored.skipped[0]
+
+
+RESTORE_QUIETLY = textwrap.dedent(
+    """
+    import pathlib, pickle, sys
+    from mjx_skills import checkpoint
+    template = pickle.loads(pathlib.Path(sys.argv[2]).read_bytes())
+    for _ in range(3):
+        restored = checkpoint.restore_latest(pathlib.Path(sys.argv[1]), template)
+        print("RESTORED", restored.step, flush=True)
+    """
+)
+
+
+def test_damaged_checkpoint_restores_quietly(template, copy_a, tmp_path):
+    damage(copy_a / "checkpoints" / "6", "flip")
+    (tmp_path / "template.pkl").write_bytes(pickle.dumps(jax.device_get(template)))
+    (tmp_path / "restore.py").write_text(RESTORE_QUIETLY)
+    done = subprocess.run(
+        [sys.executable, "restore.py", str(copy_a), "template.pkl"],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        cwd=tmp_path,
+    )
+    assert done.returncode == 0, done.stderr[-3000:]
+    assert done.stdout.split() == ["RESTORED", "4"] * 3
+    assert "Traceback" not in done.stderr, done.stderr[-1000:]
+
+
+def test_resume_past_damaged_checkpoint(cfg, template, run_a, copy_a):
+    damage(copy_a / "checkpoints" / "6", "garbage")
+    said = []
+    row = train(cfg, copy_a, resume=True, say=said.append)
+    assert any("skipping checkpoint" in s for s in said), said
+    assert row["iteration"] == ITERATIONS
+    redone = checkpoint.restore_latest(copy_a, template)
+    assert redone.step == ITERATIONS and redone.skipped == []
+    assert_bit_identical(checkpoint.restore_latest(run_a, template).state, redone.state, "")
+
+
+def test_all_checkpoints_damaged(template, copy_a):
+    for step in (2, 4, 6):
+        damage(copy_a / "checkpoints" / str(step), "truncate")
+    with pytest.raises(CheckpointError) as e:
+        checkpoint.restore_latest(copy_a, template)
+    message = str(e.value)
+    assert "no readable checkpoint" in message
+    for step in (2, 4, 6):
+        assert str(copy_a / "checkpoints" / str(step)) in message
+
+
+def test_no_checkpoints(template, tmp_path):
+    for run_dir in (tmp_path, tmp_path / "missing"):
+        with pytest.raises(CheckpointError) as e:
+            checkpoint.restore_latest(run_dir, template)
+        assert str(run_dir / "checkpoints") in str(e.value)
+    (tmp_path / "checkpoints").mkdir()
+    with pytest.raises(CheckpointError, match="no checkpoint"):
+        checkpoint.restore_latest(tmp_path, template)
+    assert not (tmp_path / "missing").exists()
+
+
+def test_checkpoint_of_another_run(cfg, template, run_a):
+    ours = Run.build(cfg).checkpoint_identity()
+    reduced = override(cfg, **{"env.obs": "reduced"})
+    cases = {
+        "task": ours | {"task": "backflip"},
+        "obs": Run.build(reduced).checkpoint_identity(),
+        "seed": Run.build(override(cfg, seed=7)).checkpoint_identity(),
+    }
+    for what, expect in cases.items():
+        with pytest.raises(CheckpointError) as e:
+            checkpoint.restore_latest(run_a, template, expect=expect)
+        message = str(e.value)
+        assert "another run" in message, what
+        assert str(run_a / "checkpoints" / "6") in message, what
+    # the fields that may change on resume do not make it another run
+    longer = override(cfg, total_steps=10**6, eval_every=5, checkpoint_every=7)
+    assert checkpoint.restore_latest(run_a, template, Run.build(longer).checkpoint_identity())
+
+
+def test_checkpoint_of_another_shape(cfg, run_a):
+    other = Run.build(override(cfg, **{"env.obs": "reduced"}))
+    with pytest.raises(CheckpointError, match="another run"):
+        checkpoint.restore_latest(run_a, other.initial_state(), expect=other.checkpoint_identity())
+
+
+# --- learning ------------------------------------------------------------------------
+
+
+def per_step_reward(row: dict, steps_per_iteration: int, penalty: float) -> float:
+    """Mean reward per env step of an iteration: the weighted terms minus the penalty of
+    the terminations (what the agent maximises; `step_reward` is not in the log)."""
+    terms = sum(v for k, v in row.items() if k.startswith("reward/"))
+    return terms - penalty * row["terminated"] / steps_per_iteration
+
+
+LEARN_ITERATIONS = 300
+LEARN_SEEDS = (0, 1, 2)
+
+
+def learning_gains(cfg, root) -> dict[str, float]:
+    """Window means (iterations 1-50 vs 201-300) of the tracking reward and of the whole
+    per-step reward, averaged over seeds; the same compiled iteration for every seed."""
+    penalty = float(get_task(cfg.task).params(np.float32(0.0)).termination_penalty)
+    steps = cfg.ppo.env_steps_per_iteration
+    gains = {"tracking": [], "reward": []}
+    for seed in LEARN_SEEDS:
+        c = override(cfg, seed=seed, total_steps=LEARN_ITERATIONS * steps, checkpoint_every=10**6)
+        train(c, root / f"seed{seed}", say=quiet)
+        rows = logs.read_metrics(root / f"seed{seed}")
+        assert len(rows) == LEARN_ITERATIONS
+        first, last = rows[:50], rows[200:]
+        track = [r["reward/forward_velocity_tracking"] for r in rows]
+        gains["tracking"].append(np.mean(track[200:]) - np.mean(track[:50]))
+        rew = [per_step_reward(r, steps, penalty) for r in first + last]
+        gains["reward"].append(np.mean(rew[len(first) :]) - np.mean(rew[: len(first)]))
+    return {k: float(np.mean(v)) for k, v in gains.items()}
+
+
+def test_ppo_improves_the_return(cfg, tmp_path):
+    """~77k env steps per seed, 16 envs: the policy learns to stay up and to move towards
+    the target speed. Per seed the gains are noisy (one seed's initial policy rarely falls),
+    so the assertion is on the mean over three seeds. Measured on 2 CPU cores with the
+    preset's learning rate: tracking +0.0011, reward +0.0055 per step; with a broken learner
+    (learning_rate 1e-7 or 3e-6) +0.00009 / +0.0004, so both thresholds fail."""
+    gains = learning_gains(cfg, tmp_path)
+    assert gains["tracking"] > 0.0004, gains
+    assert gains["reward"] > 0.0015, gains
+
+
+# --- data parallel over 2 devices ----------------------------------------------------
+
+DATA_PARALLEL = textwrap.dedent(
+    """
+    import json
+
+    import jax
+    import jax.numpy as jnp
+    import numpy as np
+
+    from mjx_skills import ppo
+    from mjx_skills.config import PRESETS, override
+    from mjx_skills.curricula import threshold
+    from mjx_skills.train import Run
+
+    devices = jax.devices()
+    cfg = override(PRESETS["tiny"], seed=3)  # 16 envs: 8 per device, 2 minibatches of 4
+    run = Run.build(cfg, devices)
+    state = jax.device_get(run.initial_state())
+    # Episodes end in the first iteration only on the first device's envs, so the second
+    # device advances mu only if the curriculum statistics are reduced across devices.
+    local = cfg.ppo.num_envs // len(devices)
+    steps = np.zeros(cfg.ppo.num_envs, np.int32)
+    steps[:local] = run.env.task.episode_length - 4
+    state = state.replace(
+        env_state=state.env_state.replace(steps=jnp.asarray(steps)),
+        curriculum=threshold.init(threshold=-1e9, step=0.1),
+    )
+    state = ppo.shard_state(state, run.mesh)
+
+    def shards(x):
+        return [np.asarray(s.data) for s in x.addressable_shards]
+
+    def replicated(tree):
+        return all(
+            all(s.tobytes() == shards(x)[0].tobytes() for s in shards(x))
+            for x in jax.tree.leaves(tree)
+        )
+
+    mu, episodes = [], []
+    for _ in range(3):
+        state, metrics = run.iteration(state)
+        mu.append([float(s) for s in shards(state.curriculum.mu)])
+        episodes.append(float(metrics["episodes"]))
+    obs = shards(state.env_state.obs)
+    out = {
+        "devices": len(devices),
+        "mesh": int(run.mesh.size),
+        "mu": mu,
+        "episodes": episodes,
+        "advances": [int(s) for s in shards(state.curriculum.advances)],
+        "params": replicated(state.params),
+        "opt_state": replicated(state.opt_state),
+        "normalizer": replicated(state.normalizer),
+        "curriculum": replicated(state.curriculum),
+        "env_shards": [o.shape[0] for o in obs],
+        "env_shards_differ": obs[0].tobytes() != obs[1].tobytes(),
+    }
+    print("RESULT " + json.dumps(out))
+    """
+)
+
+
+def test_data_parallel_two_devices(tmp_path):
+    script = tmp_path / "data_parallel.py"
+    script.write_text(DATA_PARALLEL)
+    env = dict(os.environ, JAX_PLATFORMS="cpu")
+    env["XLA_FLAGS"] = (
+        env.get("XLA_FLAGS", "") + " --xla_force_host_platform_device_count=2"
+    ).strip()
+    done = subprocess.run(
+        [sys.executable, str(script)],
+        capture_output=True,
+        text=True,
+        timeout=540,
+        env=env,
+        cwd=tmp_path,
+    )
+    assert done.returncode == 0, done.stderr[-3000:]
+    line = [s for s in done.stdout.splitlines() if s.startswith("RESULT ")]
+    assert line, done.stdout[-3000:] + done.stderr[-3000:]
+    out = json.loads(line[-1][len("RESULT ") :])
+    assert out["devices"] == out["mesh"] == 2
+    assert out["env_shards"] == [8, 8] and out["env_shards_differ"]
+    assert out["episodes"][0] == 8  # the first device's 8 envs, summed over devices
+    for shard_mu in out["mu"]:
+        assert shard_mu[0] == shard_mu[1]  # every device holds the same mu ...
+    assert out["mu"][0] == [pytest.approx(0.1), pytest.approx(0.1)]  # ... which advanced
+    assert out["advances"][0] == out["advances"][1] >= 1
+    for part in ("params", "opt_state", "normalizer", "curriculum"):
+        assert out[part], f"{part} differs between the devices"
+
+
+# --- SIGTERM and resume through the CLI ------------------------------------------------
+
+
+def console_script() -> str:
+    exe = shutil.which("mjx-skills") or os.path.join(os.path.dirname(sys.executable), "mjx-skills")
+    assert os.path.exists(exe), "the mjx-skills console script is not installed"
+    return exe
+
+
+def wait_for_rows(proc, metrics, n: int, timeout: float) -> None:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if metrics.exists() and len(metrics.read_text().splitlines()) >= n:
+            return
+        if proc.poll() is not None:
+            pytest.fail(f"training exited early with {proc.returncode}")
+        time.sleep(0.2)
+    pytest.fail(f"no {n} metrics rows within {timeout} s")
+
+
+def test_sigterm_saves_and_resume_continues(tmp_path):
+    exe = console_script()
+    run_dir = tmp_path / "run"
+    out_path, err_path = tmp_path / "out.txt", tmp_path / "err.txt"
+    argv = [exe, "train", "locomotion", "--preset", "tiny", "--steps", "100000"]
+    with open(out_path, "w") as out, open(err_path, "w") as err:
+        proc = subprocess.Popen(
+            [*argv, "--run-dir", str(run_dir), "--quiet"], stdout=out, stderr=err, cwd=tmp_path
+        )
+        try:
+            wait_for_rows(proc, run_dir / logs.METRICS, 2, timeout=400)
+            proc.send_signal(signal.SIGTERM)
+            rc = proc.wait(timeout=240)
+        finally:
+            if proc.poll() is None:
+                proc.kill()
+                proc.wait()
+    text = out_path.read_text() + err_path.read_text()
+    assert rc == 0, text[-3000:]
+    assert "Traceback" not in text
+    flat = " ".join(text.split())  # the console may wrap long lines
+    found = re.search(r"SIGTERM: saved checkpoint at iteration (\d+)", flat)
+    assert found, text[-3000:]
+    stopped = int(found.group(1))
+    assert stopped >= 2
+    assert checkpoint.steps(run_dir)[-1] == stopped
+    rows = logs.read_metrics(run_dir)
+    assert [r["iteration"] for r in rows] == list(range(1, stopped + 1))
+
+    batch = PRESETS["tiny"].ppo.env_steps_per_iteration
+    done = subprocess.run(
+        [exe, "train", "--resume", str(run_dir), "--steps", str((stopped + 2) * batch), "--quiet"],
+        capture_output=True,
+        text=True,
+        timeout=400,
+        cwd=tmp_path,
+    )
+    text = done.stdout + done.stderr
+    assert done.returncode == 0, text[-3000:]
+    assert "Traceback" not in text
+    assert f"at iteration {stopped}" in " ".join(text.split()), text[-3000:]
+    rows = logs.read_metrics(run_dir)
+    assert [r["iteration"] for r in rows] == list(range(1, stopped + 3))
+    assert checkpoint.steps(run_dir)[-1] == stopped + 2
