@@ -165,6 +165,7 @@ class StepOutput:
     episode_length: jax.Array
     episode_mu: jax.Array  # the mu it was played at
     success: jax.Array  # of the episode that ended here (valid where done)
+    episode_stats: dict  # the task's per-episode numbers (valid where done)
     terms: dict  # weighted reward terms
 
 
@@ -295,7 +296,7 @@ class Env:
         robot = robot_state(idx, safe.qpos, safe.qvel, jnp.where(diverged, 0.0, torque))
 
         p = task.params(state.mu)
-        reward, terms = task.reward(robot, action, state.last_action, p)
+        reward, terms = task.reward(robot, action, state.last_action, p, state.memory)
         terminated = task.terminated(robot, p) & ~diverged
         reward = jnp.where(diverged, 0.0, reward - terminated * p.termination_penalty)
         terms = {k: jnp.where(diverged, 0.0, v) for k, v in terms.items()}
@@ -329,6 +330,7 @@ class Env:
             episode_length=steps,
             episode_mu=state.mu,
             success=task.success(memory, robot, p, terminated) & ~diverged,
+            episode_stats=task.episode_stats(memory),
             terms=terms,
         )
         return new_state, out

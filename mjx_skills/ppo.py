@@ -235,6 +235,16 @@ def episode_totals(outs: StepOutput, mu: jax.Array) -> dict[str, jax.Array]:
         "length_sum": (done * outs.episode_length).sum(),
         "terminated": outs.terminated.astype(jnp.float32).sum(),
         "diverged": outs.diverged.astype(jnp.float32).sum(),
+        **{f"stat_sum/{k}": (done * v).sum() for k, v in outs.episode_stats.items()},
+    }
+
+
+def episode_maxima(outs: StepOutput, mu: jax.Array) -> dict[str, jax.Array]:
+    """Largest per-episode task stat over the episodes counted by `episode_totals`."""
+    done = outs.done & (outs.episode_mu == mu)
+    return {
+        f"episode/{k}_max": jnp.max(jnp.where(done, v, -jnp.inf))
+        for k, v in outs.episode_stats.items()
     }
 
 
@@ -313,7 +323,8 @@ def make_iteration(env: Env, networks, optimizer, cfg: PPOConfig, mesh: Mesh):
             **{f"reward/{k}": v.mean() for k, v in outs.terms.items()},
             "step_reward": outs.reward.mean(),
         }
-        metrics = totals | jax.lax.pmean(means, AXIS)  # totals are already summed
+        maxima = jax.lax.pmax(episode_maxima(outs, mu), AXIS)
+        metrics = totals | maxima | jax.lax.pmean(means, AXIS)  # totals are already summed
         new_state = TrainState(
             params=params,
             opt_state=opt_state,

@@ -42,12 +42,15 @@ class Task:
     episode_length: int  # control steps (100 Hz)
     curriculum: CurriculumSpec
     params: Callable[[jax.Array], Params]  # mu -> parameters of an episode
-    reward: Callable[[RobotState, jax.Array, jax.Array, Params], tuple[jax.Array, dict]]
+    # (robot, action, last action, params, memory before this step) -> (total, terms)
+    reward: Callable[[RobotState, jax.Array, jax.Array, Params, Memory], tuple[jax.Array, dict]]
     terminated: Callable[[RobotState, Params], jax.Array]
     init_memory: Callable[[], Memory]
     update_memory: Callable[[Memory, RobotState, Params], Memory]
     success: Callable[[Memory, RobotState, Params, jax.Array], jax.Array]
     command: Callable[[Params], jax.Array]  # task inputs appended to the observation
+    # per-episode numbers to log (mean and max over finished episodes), e.g. max rotation
+    episode_stats: Callable[[Memory], dict[str, jax.Array]] = lambda memory: {}
 
     def summary(self) -> dict:
         c = self.curriculum

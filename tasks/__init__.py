@@ -3,9 +3,9 @@
 from __future__ import annotations
 
 from mjx_skills.task import Task
-from mjx_skills.tasks import locomotion
+from mjx_skills.tasks import backflip, barrel_roll, locomotion
 
-TASKS: dict[str, Task] = {t.name: t for t in (locomotion.TASK,)}
+TASKS: dict[str, Task] = {t.name: t for t in (locomotion.TASK, backflip.TASK, barrel_roll.TASK)}
 
 
 def get_task(name: str) -> Task:

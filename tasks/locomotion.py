@@ -75,7 +75,7 @@ def orientation_l2(robot: RobotState) -> jax.Array:
     return jnp.sum(jnp.square(robot.gravity[:2]))
 
 
-def reward(robot: RobotState, action: jax.Array, last_action: jax.Array, p: Params):
+def reward(robot: RobotState, action: jax.Array, last_action: jax.Array, p: Params, m: Memory):
     terms = {
         "forward_velocity_tracking": forward_velocity_tracking(robot, p),
         "joint_torque_l2": joint_torque_l2(robot),

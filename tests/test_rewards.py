@@ -124,7 +124,7 @@ def test_reward_total_is_weighted_dt_scaled_sum():
     robot = make_robot(quat=axis_quat("x", 0.4), lin_vel=(1.0, 0.0, 0.0), joint_torque=torque)
     action = jnp.full(12, 0.3)
     last_action = jnp.full(12, -0.2)
-    total, parts = loco.reward(robot, action, last_action, p)
+    total, parts = loco.reward(robot, action, last_action, p, loco.init_memory())
 
     terms = {
         "forward_velocity_tracking": np.exp(-((1.0 - 0.5) ** 2) / loco.TRACKING_SIGMA**2),
@@ -151,7 +151,11 @@ def test_perfect_step_reward_is_dt():
     """Level, on target, no torque or action change: the step earns exactly 1 * dt."""
     p = loco.params(jnp.float32(0.25))
     total, parts = loco.reward(
-        make_robot(lin_vel=(p.target_speed, 0, 0)), jnp.zeros(12), jnp.zeros(12), p
+        make_robot(lin_vel=(p.target_speed, 0, 0)),
+        jnp.zeros(12),
+        jnp.zeros(12),
+        p,
+        loco.init_memory(),
     )
     assert float(total) == pytest.approx(0.01, rel=1e-6)
     for k in ("joint_torque_l2", "action_rate_l2", "orientation_l2"):
@@ -311,4 +315,4 @@ def test_task_summary():
 
 def test_unknown_task():
     with pytest.raises(ValueError, match="unknown task"):
-        get_task("backflip")
+        get_task("no_such_task")

@@ -1,0 +1,31 @@
+"""Backflip: one full backward turn about the pitch axis, landed on the feet.
+
+Backward is nose-up: a negative angular velocity about the trunk's y (left) axis. The
+paper's terms: reward the pitch rate, penalise rotation about the trunk's long axis and
+joint torque; the termination penalty is phased in by the curriculum (curricula/flip.py).
+"""
+
+from mjx_skills.tasks.rotation import make_rotation_task
+
+WEIGHTS = {
+    "rotation_rate": 1.0,
+    "off_axis_rate_l2": -0.05,
+    "joint_torque_l2": -2e-4,
+}
+# R_bar: a full turn earns about 2 pi ~ 6.3 of rotation reward (dt-scaled, paid until the
+# turn is done). 5.0 asks that most episodes nearly complete a turn before the penalty for
+# a bad landing grows; a step of 0.1 adds 1.0 of penalty at a time (max 10), small beside
+# the flip's 6.3, so a policy that lands most flips keeps passing R_bar.
+THRESHOLD = 5.0
+STEP = 0.1
+
+TASK = make_rotation_task(
+    name="backflip",
+    description="A standing backflip: one full backward turn, landed on the feet.",
+    axis="pitch",
+    direction=-1.0,
+    still_axis="roll",
+    weights=WEIGHTS,
+    threshold=THRESHOLD,
+    step=STEP,
+)

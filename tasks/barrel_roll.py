@@ -1,0 +1,27 @@
+"""Barrel roll: one full turn about the trunk's long (forward) axis, landed on the feet.
+
+As the backflip about the roll axis (positive: the left side rises, the robot rolls to
+its right), with the pitch rate penalised so no flip is mixed in.
+"""
+
+from mjx_skills.tasks.rotation import make_rotation_task
+
+WEIGHTS = {
+    "rotation_rate": 1.0,
+    "off_axis_rate_l2": -0.1,  # pitch: keeps the roll a roll
+    "joint_torque_l2": -2e-4,
+}
+# R_bar and step: as the backflip (a full turn earns ~6.3; see tasks/backflip.py).
+THRESHOLD = 5.0
+STEP = 0.1
+
+TASK = make_rotation_task(
+    name="barrel_roll",
+    description="A barrel roll: one full turn about the forward axis, landed on the feet.",
+    axis="roll",
+    direction=1.0,
+    still_axis="pitch",
+    weights=WEIGHTS,
+    threshold=THRESHOLD,
+    step=STEP,
+)

@@ -1,0 +1,140 @@
+"""What backflip and barrel roll share: one full rotation of the trunk about a body axis,
+then a landing on the feet (the paper's flips). Each task file picks the axis, direction
+and weights; the curriculum (curricula/flip.py) phases in the termination penalty.
+
+Reward terms (sign-free; weights in the task file):
+- `rotation_rate`: the angular velocity about the flip axis in the flip direction, clipped
+  at `max_rate` and paid only until a full turn is done (so spinning on does not pay);
+- `off_axis_rate_l2`: squared angular velocity about the axis that must stay still (the
+  trunk's long axis for a backflip, the pitch axis for a barrel roll);
+- `joint_torque_l2`.
+An episode ends when the trunk touches the ground (box-plane clearance from the trunk's
+pose): a flip spun on the back cannot count. Success needs a full turn, then the feet:
+upright, the trunk clear of the ground, for `hold_steps` in a row.
+"""
+
+from __future__ import annotations
+
+import math
+
+import jax
+import jax.numpy as jnp
+from flax import struct
+
+from mjx_skills.curricula import flip as curriculum
+from mjx_skills.robot import RobotState
+from mjx_skills.task import CurriculumSpec, Task, weighted_reward
+
+CONTROL_DT = 0.01
+FULL_TURN = 2.0 * math.pi
+TRUNK_HALF_SIZES = (0.125, 0.04, 0.057)  # the trunk collision box of assets/go1.xml
+AXES = {"roll": 0, "pitch": 1, "yaw": 2}
+
+
+@struct.dataclass
+class Params:
+    termination_penalty: jax.Array
+
+
+@struct.dataclass
+class Memory:
+    rotation: jax.Array  # accumulated rotation in the flip direction (rad)
+    max_rotation: jax.Array  # the largest it has been this episode
+    upright_steps: jax.Array  # consecutive steps on the feet after a full turn
+
+
+def params(mu: jax.Array) -> Params:
+    return Params(termination_penalty=jnp.asarray(curriculum.termination_penalty(mu), jnp.float32))
+
+
+def trunk_clearance(robot: RobotState) -> jax.Array:
+    """Height of the trunk box's lowest corner above the floor (m)."""
+    w, x, y, z = robot.trunk_quat
+    # world-z components of the trunk's body axes (third row of the rotation matrix)
+    rz = jnp.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)])
+    return robot.trunk_pos[2] - jnp.sum(jnp.abs(rz) * jnp.asarray(TRUNK_HALF_SIZES))
+
+
+def on_feet(robot: RobotState, min_up: float = 0.9, min_clearance: float = 0.05) -> jax.Array:
+    """Upright (trunk z axis near world up) with the trunk well clear of the ground."""
+    return (-robot.gravity[2] > min_up) & (trunk_clearance(robot) > min_clearance)
+
+
+def make_rotation_task(
+    name: str,
+    description: str,
+    axis: str,
+    direction: float,
+    still_axis: str,
+    weights: dict[str, float],
+    threshold: float,
+    step: float,
+    episode_length: int = 150,
+    max_rate: float = 15.0,
+    hold_steps: int = 50,
+) -> Task:
+    """A task: one full turn about `axis` (body frame) in `direction` (+1/-1), landed."""
+    spin, still = AXES[axis], AXES[still_axis]
+
+    def rotation_rate(robot: RobotState, m: Memory) -> jax.Array:
+        rate = jnp.clip(direction * robot.trunk_ang_vel[spin], 0.0, max_rate)
+        return jnp.where(m.rotation < FULL_TURN, rate, 0.0)
+
+    def off_axis_rate_l2(robot: RobotState) -> jax.Array:
+        return jnp.square(robot.trunk_ang_vel[still])
+
+    def joint_torque_l2(robot: RobotState) -> jax.Array:
+        return jnp.sum(jnp.square(robot.joint_torque))
+
+    def reward(robot, action, last_action, p, m):
+        terms = {
+            "rotation_rate": rotation_rate(robot, m),
+            "off_axis_rate_l2": off_axis_rate_l2(robot),
+            "joint_torque_l2": joint_torque_l2(robot),
+        }
+        return weighted_reward(terms, weights, CONTROL_DT)
+
+    def terminated(robot: RobotState, p: Params) -> jax.Array:
+        return trunk_clearance(robot) < 0.0
+
+    def init_memory() -> Memory:
+        zero = jnp.zeros(())
+        return Memory(rotation=zero, max_rotation=zero, upright_steps=jnp.zeros((), jnp.int32))
+
+    def update_memory(m: Memory, robot: RobotState, p: Params) -> Memory:
+        rotation = m.rotation + direction * robot.trunk_ang_vel[spin] * CONTROL_DT
+        landed = (rotation >= FULL_TURN) & on_feet(robot)
+        return Memory(
+            rotation=rotation,
+            max_rotation=jnp.maximum(m.max_rotation, rotation),
+            upright_steps=jnp.where(landed, m.upright_steps + 1, 0),
+        )
+
+    def success(m: Memory, robot: RobotState, p: Params, terminated: jax.Array) -> jax.Array:
+        return (~terminated) & (m.max_rotation >= FULL_TURN) & (m.upright_steps >= hold_steps)
+
+    def command(p: Params) -> jax.Array:
+        return jnp.zeros((0,))
+
+    return Task(
+        name=name,
+        description=description,
+        scene="scene_flat.xml",
+        episode_length=episode_length,
+        curriculum=CurriculumSpec(
+            kind="task-driven",
+            quantity="termination penalty",
+            unit="weight",
+            threshold=threshold,
+            step=step,
+            value=curriculum.termination_penalty,
+        ),
+        params=params,
+        reward=reward,
+        terminated=terminated,
+        init_memory=init_memory,
+        update_memory=update_memory,
+        success=success,
+        command=command,
+        episode_stats=lambda m: {"max_rotation": m.max_rotation},
+    )

@@ -1,0 +1,169 @@
+"""Backflip and barrel roll on hand-built states: reward signs, the trunk-contact
+termination, the termination-penalty curriculum and the success detector on synthetic
+trajectories (a full flip counts; a half flip, or a flip that ends on the back, does not).
+"""
+
+import math
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from mjx_skills.robot import RobotState, rotate_inverse
+from mjx_skills.tasks import TASKS, backflip, barrel_roll, rotation
+
+DT = 0.01
+
+
+def quat(axis: int, angle: float) -> np.ndarray:
+    q = np.zeros(4, np.float32)
+    q[0], q[1 + axis] = np.cos(angle / 2), np.sin(angle / 2)
+    return q
+
+
+def robot(z=0.25, q=(1.0, 0.0, 0.0, 0.0), ang_vel=(0.0, 0.0, 0.0)) -> RobotState:
+    q = jnp.asarray(q, jnp.float32)
+    return RobotState(
+        trunk_pos=jnp.asarray([0.0, 0.0, z], jnp.float32),
+        trunk_quat=q,
+        trunk_lin_vel=jnp.zeros(3),
+        trunk_lin_vel_local=jnp.zeros(3),
+        trunk_ang_vel=jnp.asarray(ang_vel, jnp.float32),
+        gravity=rotate_inverse(q, jnp.asarray([0.0, 0.0, -1.0])),
+        joint_pos=jnp.zeros(12),
+        joint_vel=jnp.zeros(12),
+        joint_torque=jnp.zeros(12),
+    )
+
+
+def terms(task, r, memory=None):
+    p = task.params(jnp.float32(0.0))
+    memory = task.init_memory() if memory is None else memory
+    total, parts = task.reward(r, jnp.zeros(12), jnp.zeros(12), p, memory)
+    return float(total), {k: float(v) for k, v in parts.items()}
+
+
+def test_registered():
+    assert {"backflip", "barrel_roll"} <= set(TASKS)
+    for name in ("backflip", "barrel_roll"):
+        s = TASKS[name].summary()
+        assert s["curriculum"] == "task-driven: termination penalty 0 -> 10 weight"
+
+
+def test_backward_pitch_earns_backflip_reward():
+    total, parts = terms(backflip.TASK, robot(ang_vel=(0.0, -8.0, 0.0)))
+    assert parts["rotation_rate"] == pytest.approx(8.0 * DT)
+    assert total == pytest.approx(8.0 * DT)
+
+
+def test_forward_pitch_earns_nothing():
+    total, parts = terms(backflip.TASK, robot(ang_vel=(0.0, 8.0, 0.0)))
+    assert parts["rotation_rate"] == 0.0 and total == 0.0
+
+
+def test_rotation_rate_is_clipped_and_stops_after_a_full_turn():
+    _, parts = terms(backflip.TASK, robot(ang_vel=(0.0, -100.0, 0.0)))
+    assert parts["rotation_rate"] == pytest.approx(15.0 * DT)
+    done = backflip.TASK.init_memory().replace(rotation=jnp.float32(2 * math.pi + 0.1))
+    _, parts = terms(backflip.TASK, robot(ang_vel=(0.0, -8.0, 0.0)), done)
+    assert parts["rotation_rate"] == 0.0
+
+
+def test_rolling_sideways_is_penalised_in_backflip():
+    total, parts = terms(backflip.TASK, robot(ang_vel=(6.0, 0.0, 0.0)))
+    assert parts["off_axis_rate_l2"] == pytest.approx(-0.05 * 36.0 * DT)
+    assert total < 0.0
+
+
+def test_barrel_roll_rewards_roll_and_penalises_pitch():
+    _, parts = terms(barrel_roll.TASK, robot(ang_vel=(8.0, 0.0, 0.0)))
+    assert parts["rotation_rate"] == pytest.approx(8.0 * DT)
+    total, parts = terms(barrel_roll.TASK, robot(ang_vel=(0.0, -8.0, 0.0)))
+    assert parts["rotation_rate"] == 0.0
+    assert parts["off_axis_rate_l2"] == pytest.approx(-0.1 * 64.0 * DT) and total < 0.0
+
+
+@pytest.mark.parametrize(
+    "z, q, clearance",
+    [
+        (0.25, quat(0, 0.0), 0.25 - 0.057),  # level
+        (0.25, quat(0, math.pi), 0.25 - 0.057),  # upside down
+        (0.25, quat(1, math.pi / 2), 0.25 - 0.125),  # nose straight up
+        (0.25, quat(0, math.pi / 2), 0.25 - 0.04),  # on its side
+    ],
+)
+def test_trunk_clearance(z, q, clearance):
+    assert float(rotation.trunk_clearance(robot(z, q))) == pytest.approx(clearance, abs=1e-5)
+
+
+def test_trunk_touching_the_ground_terminates():
+    p = backflip.TASK.params(jnp.float32(0.0))
+    assert not bool(backflip.TASK.terminated(robot(0.06, quat(0, math.pi)), p))
+    assert bool(backflip.TASK.terminated(robot(0.05, quat(0, math.pi)), p))
+    assert bool(backflip.TASK.terminated(robot(0.12, quat(1, math.pi / 2)), p))
+
+
+def test_termination_penalty_follows_mu():
+    for mu, penalty in ((0.0, 0.0), (0.5, 5.0), (1.0, 10.0)):
+        p = backflip.TASK.params(jnp.float32(mu))
+        assert float(p.termination_penalty) == pytest.approx(penalty)
+
+
+def trajectory(axis: int, direction: float, turn: float, land_upright: bool, hold: int = 60):
+    """Robot states of a flip: rotate by `turn` rad over 50 steps, then `hold` steps at the
+    final orientation (on the feet if `land_upright`, else on the back)."""
+    steps = 50
+    rate = direction * turn / (steps * DT)
+    states = [
+        robot(0.4, quat(axis, direction * turn * (i + 1) / steps), ang_vel=_w(axis, rate))
+        for i in range(steps)
+    ]
+    final = quat(axis, direction * turn) if land_upright else quat(axis, math.pi)
+    states += [robot(0.25, final) for _ in range(hold)]
+    return jax.tree.map(lambda *x: jnp.stack(x), *states)
+
+
+def _w(axis, rate):
+    w = [0.0, 0.0, 0.0]
+    w[axis] = rate
+    return tuple(w)
+
+
+def play(task, states):
+    p = task.params(jnp.float32(1.0))
+
+    def body(m, r):
+        m = task.update_memory(m, r, p)
+        return m, task.terminated(r, p)
+
+    m, term = jax.lax.scan(body, task.init_memory(), states)
+    last = jax.tree.map(lambda x: x[-1], states)
+    return m, bool(task.success(m, last, p, term[-1]))
+
+
+def test_full_backflip_counts():
+    m, ok = play(backflip.TASK, trajectory(1, -1.0, 2 * math.pi, land_upright=True))
+    assert float(m.max_rotation) == pytest.approx(2 * math.pi, rel=1e-4) and ok
+
+
+def test_half_flip_does_not_count():
+    _, ok = play(backflip.TASK, trajectory(1, -1.0, math.pi, land_upright=False))
+    assert not ok
+
+
+def test_flip_ending_on_the_back_does_not_count():
+    m, ok = play(backflip.TASK, trajectory(1, -1.0, 2 * math.pi, land_upright=False))
+    assert float(m.max_rotation) >= 2 * math.pi - 1e-3 and not ok
+
+
+def test_short_landing_does_not_count():
+    _, ok = play(backflip.TASK, trajectory(1, -1.0, 2 * math.pi, True, hold=30))
+    assert not ok
+
+
+def test_full_barrel_roll_counts_and_a_backflip_does_not():
+    _, ok = play(barrel_roll.TASK, trajectory(0, 1.0, 2 * math.pi, land_upright=True))
+    assert ok
+    _, ok = play(barrel_roll.TASK, trajectory(1, -1.0, 2 * math.pi, land_upright=True))
+    assert not ok
