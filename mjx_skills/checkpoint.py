@@ -12,7 +12,9 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import gc
+import logging
 import pathlib
+import shutil
 import sys
 import time
 from typing import Any
@@ -55,16 +57,25 @@ def steps(run_dir: pathlib.Path) -> list[int]:
 def save(run_dir: pathlib.Path, step: int, state: Any, meta: dict, keep: int = 3) -> None:
     """Write `state` (fetched to host memory first) and `meta` as checkpoint `step`."""
     host_state = jax.device_get(state)
-    manager = _manager(pathlib.Path(run_dir), keep)
-    manager.save(
-        step,
-        args=ocp.args.Composite(
-            state=ocp.args.PyTreeSave(host_state), meta=ocp.args.JsonSave(meta)
-        ),
-        force=True,
-    )
-    manager.wait_until_finished()
-    manager.close()
+    run_dir = pathlib.Path(run_dir)
+    manager = _manager(run_dir, keep)
+    try:
+        manager.save(
+            step,
+            args=ocp.args.Composite(
+                state=ocp.args.PyTreeSave(host_state), meta=ocp.args.JsonSave(meta)
+            ),
+            force=True,
+        )
+        manager.wait_until_finished()
+    except Exception as e:  # noqa: BLE001  (a full disk reaches us as tensorstore's ValueError)
+        for tmp in (run_dir / CHECKPOINT_DIR).glob(f"{step}.orbax-checkpoint-tmp*"):
+            shutil.rmtree(tmp, ignore_errors=True)
+        if isinstance(e, OSError):
+            raise
+        raise OSError(_reason(e)) from e
+    finally:
+        manager.close()
 
 
 def _read_meta(manager, step: int) -> dict:
@@ -87,25 +98,61 @@ def _read_state(manager, step: int, template: Any) -> Any:
     return state
 
 
-@contextlib.contextmanager
-def _quiet_event_loop_errors():
+def _is_event_loop_noise(unraisable) -> bool:
+    exc = unraisable.exc_value
+    return isinstance(exc, RuntimeError) and "Event loop is closed" in str(exc)
+
+
+def install_quiet_hook() -> None:
     """Reading damaged chunks makes tensorstore's background callbacks raise 'Event loop
-    is closed' after orbax is done; they are noise (the failure was already reported)."""
+    is closed' after orbax is done, sometimes much later; they are noise (the failure was
+    already reported). A process that restores checkpoints (the CLI) installs this once."""
     previous = sys.unraisablehook
+    if getattr(previous, "_mjx_skills_quiet", False):
+        return
 
     def hook(unraisable):
-        if not (
-            isinstance(unraisable.exc_value, RuntimeError)
-            and "Event loop is closed" in str(unraisable.exc_value)
-        ):
+        if not _is_event_loop_noise(unraisable):
             previous(unraisable)
 
+    hook._mjx_skills_quiet = True
     sys.unraisablehook = hook
+
+
+@contextlib.contextmanager
+def _quiet_restore():
+    """Around a restore: orbax logs 'Failed to read Metadata file' through absl for every
+    damaged step (we report those ourselves), and tensorstore's stray callbacks (above)."""
+    absl = logging.getLogger("absl")
+    level = absl.level
+    absl.setLevel(logging.CRITICAL)
+    previous = sys.unraisablehook
+    install_quiet_hook()
     try:
         yield
     finally:
-        gc.collect()  # let the stray callbacks fire while the hook is still in place
+        gc.collect()  # let stray callbacks fire while the hook is in place
+        absl.setLevel(level)
         sys.unraisablehook = previous
+
+
+def _flatten(d: Any, prefix: str = "") -> dict:
+    if not isinstance(d, dict):
+        return {prefix.rstrip("."): d}
+    out = {}
+    for k, v in d.items():
+        out |= _flatten(v, f"{prefix}{k}.")
+    return out
+
+
+def _differences(saved: dict, expected: dict) -> list[str]:
+    """'key: checkpoint X, this run Y' for each flattened key that differs."""
+    a, b = _flatten(saved), _flatten(expected)
+    return [
+        f"{k}: checkpoint {a.get(k)!r}, this run {b.get(k)!r}"
+        for k in sorted(set(a) | set(b))
+        if a.get(k) != b.get(k)
+    ]
 
 
 def _reason(e: Exception) -> str:
@@ -130,7 +177,7 @@ def restore_latest(run_dir: pathlib.Path, template: Any, expect: dict | None = N
     skipped: list[str] = []
     skipped_steps: list[int] = []
     try:
-        with _quiet_event_loop_errors():
+        with _quiet_restore():
             for step in reversed(found):
                 where = run_dir / CHECKPOINT_DIR / str(step)
                 try:
@@ -139,11 +186,7 @@ def restore_latest(run_dir: pathlib.Path, template: Any, expect: dict | None = N
                     skipped.append(f"{where}: unreadable ({_reason(e)})")
                     skipped_steps.append(step)
                     continue
-                mismatch = [
-                    f"{k}={meta.get(k)!r}, expected {v!r}"
-                    for k, v in (expect or {}).items()
-                    if meta.get(k) != v
-                ]
+                mismatch = _differences({k: meta.get(k) for k in expect or {}}, expect or {})
                 if mismatch:
                     raise CheckpointError(f"{where} is from another run: {'; '.join(mismatch)}")
                 try:

@@ -32,14 +32,19 @@ class _Parser(argparse.ArgumentParser):
         raise UsageError(message)
 
 
-def _positive_int(text: str) -> int:
+def _positive_int(text: str, most: int = 10**15) -> int:
     try:
         value = int(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}")
+    if not 1 <= value <= most:
+        raise argparse.ArgumentTypeError(f"expected an integer in 1..{most}, got {text!r}")
     return value
+
+
+def _count(most: int):
+    """A positive integer of at most `most` (seeds, episodes, devices)."""
+    return lambda text: _positive_int(text, most)
 
 
 def _nonneg_int(text: str) -> int:
@@ -97,7 +102,7 @@ def build_parser() -> argparse.ArgumentParser:
     w.add_argument("task")
     w.add_argument("--obs", type=_choices_list(("full", "reduced")), default=["full", "reduced"])
     w.add_argument("--net", type=_names_list, default=["small", "large"])
-    w.add_argument("--seeds", type=_positive_int, default=1)
+    w.add_argument("--seeds", type=_count(1000), default=1)
     w.add_argument("--steps", type=_positive_int, help="total env steps of each run")
     w.add_argument("--num-envs", type=_positive_int, dest="num_envs")
     w.add_argument("--preset", choices=("cpu", "gpu", "tiny"))
@@ -115,9 +120,9 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--out", type=pathlib.Path, help="FILE.mp4 or FILE.gif")
     r.add_argument("--sheet", type=pathlib.Path, help="also a contact-sheet PNG")
     r.add_argument("--mu", type=_finite_float, default=1.0)
-    r.add_argument("--episodes", type=_positive_int, default=1)
+    r.add_argument("--episodes", type=_count(4096), default=1)
     r.add_argument("--camera", default="track")
-    r.add_argument("--every", type=_positive_int, default=4, help="render every N-th step")
+    r.add_argument("--every", type=_count(10_000), default=4, help="render every N-th step")
     r.add_argument("--size", type=_size, default=(320, 240), help="WxH, e.g. 320x240")
     return parser
 
@@ -287,11 +292,13 @@ def cmd_sweep(args) -> int:
 
 
 def cmd_plot(args) -> int:
-    from mjx_skills.plots import plot
+    from mjx_skills.plots import IMAGE_SUFFIXES, plot
 
+    if args.out.suffix.lower() not in IMAGE_SUFFIXES:
+        raise UsageError(f"--out must end in one of {', '.join(IMAGE_SUFFIXES)}: {args.out}")
     try:
         lines = plot(args.dirs, args.out, x=args.x, y=args.y)
-    except (ValueError, FileNotFoundError, KeyError) as e:
+    except (ValueError, KeyError, OSError) as e:
         raise UsageError(str(e).strip("'\"")) from None
     print(f"wrote {args.out} ({lines} line{'s' * (lines != 1)})")
     return 0
@@ -329,6 +336,8 @@ def main(argv: list[str] | None = None) -> int:
         args = parser.parse_args(argv)
         if args.command == "render":  # mujoco picks its GL backend when first imported
             os.environ.setdefault("MUJOCO_GL", "egl")
+        from mjx_skills import checkpoint
+
         commands = {
             "train": cmd_train,
             "tasks": cmd_tasks,
@@ -336,6 +345,7 @@ def main(argv: list[str] | None = None) -> int:
             "plot": cmd_plot,
             "render": cmd_render,
         }
+        checkpoint.install_quiet_hook()  # tensorstore noise after reading a damaged file
         return commands[args.command](args)
     except SystemExit as e:  # --help
         return int(e.code or 0)

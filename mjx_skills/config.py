@@ -35,14 +35,14 @@ class TrainConfig:
         return max(1, math.ceil(self.total_steps / self.ppo.env_steps_per_iteration))
 
     def validate(self, num_devices: int = 1) -> None:
-        if self.total_steps < 1:
-            raise ValueError(f"steps must be >= 1, got {self.total_steps}")
+        if not 1 <= self.total_steps <= 10**15:
+            raise ValueError(f"steps must be in 1..1e15, got {self.total_steps}")
         if self.eval_every < 0 or self.checkpoint_every < 1 or self.keep_checkpoints < 1:
             raise ValueError("eval_every must be >= 0, checkpoint_every and keep >= 1")
         if not self.checkpoint_minutes >= 0.0:
             raise ValueError(f"checkpoint_minutes must be >= 0, got {self.checkpoint_minutes}")
-        if self.eval_envs < 1:
-            raise ValueError(f"eval_envs must be >= 1, got {self.eval_envs}")
+        if not 1 <= self.eval_envs <= 2**20:
+            raise ValueError(f"eval_envs must be in 1..{2**20}, got {self.eval_envs}")
         if not 0.0 <= self.mu_init <= 1.0:
             raise ValueError(f"mu_init must be in [0, 1], got {self.mu_init}")
         if not 0 <= self.seed < 2**31:

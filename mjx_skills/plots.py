@@ -19,6 +19,7 @@ from mjx_skills.logs import CONFIG, METRICS, read_metrics
 from mjx_skills.tasks import get_task
 
 SWEEP_INDEX = "sweep.json"
+IMAGE_SUFFIXES = (".png", ".pdf", ".svg", ".jpg")
 X_AXES = {"env_steps": "environment steps", "wall_s": "wall-clock seconds"}
 Y_AXES = ("curriculum", "return", "success")
 
@@ -116,6 +117,9 @@ def plot(
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    out = pathlib.Path(out)
+    if out.suffix.lower() not in IMAGE_SUFFIXES:
+        raise ValueError(f"{out}: expected a {' or '.join(IMAGE_SUFFIXES)} file")
     dirs = run_dirs(paths)
     data = curves(dirs, x, y)
     if not data:
@@ -130,7 +134,6 @@ def plot(
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
     fig.tight_layout()
-    out = pathlib.Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(out)
     plt.close(fig)

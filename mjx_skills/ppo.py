@@ -33,6 +33,9 @@ from mjx_skills.env import Env, EnvState, StepOutput
 
 AXIS = "d"  # the mesh axis envs are split along
 NETWORKS = {"small": (128, 128), "large": (256, 256)}
+# Upper bounds that catch typos (10**30 envs) before they fail deep inside XLA.
+LIMITS = {"num_envs": 2**22, "unroll_length": 10_000, "num_minibatches": 2**22, "num_epochs": 1000}
+MAX_LAYER = 65_536
 
 
 @dataclasses.dataclass(frozen=True)
@@ -59,9 +62,10 @@ class PPOConfig:
             sizes = tuple(int(s) for s in self.network.split(","))
         except ValueError:
             sizes = ()
-        if not sizes or min(sizes) < 1:
+        if not sizes or min(sizes) < 1 or max(sizes) > MAX_LAYER:
             raise ValueError(
-                f"network must be 'small', 'large' or layer sizes like '256,128', "
+                f"network must be 'small', 'large' or layer sizes (1..{MAX_LAYER}) like "
+                f"'256,128', "
                 f"got {self.network!r}"
             )
         return sizes
@@ -71,10 +75,10 @@ class PPOConfig:
         return self.num_envs * self.unroll_length
 
     def validate(self, num_devices: int = 1) -> None:
-        positive = ("num_envs", "unroll_length", "num_minibatches", "num_epochs")
-        for name in positive:
-            if getattr(self, name) < 1:
-                raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
+        for name, most in LIMITS.items():
+            v = getattr(self, name)
+            if not 1 <= v <= most:
+                raise ValueError(f"{name} must be in 1..{most}, got {v}")
         if self.num_envs % num_devices:
             raise ValueError(
                 f"num_envs {self.num_envs} must divide evenly over {num_devices} devices"

@@ -151,6 +151,13 @@ def stop_on_signals():
             signal.signal(s, h)
 
 
+def _open_log(run_dir: pathlib.Path, keep_until: int | None = None) -> logs.RunLog:
+    try:
+        return logs.RunLog(run_dir, keep_until=keep_until)
+    except OSError as e:
+        raise RunDirError(f"cannot write the logs in {run_dir}: {e.strerror or e}") from None
+
+
 def metrics_row(metrics: dict) -> dict:
     """Per-episode means (None when no episode finished) and the loss/reward terms."""
     eps = float(metrics["episodes"])
@@ -190,6 +197,7 @@ def train(
     state = run.initial_state()
     wall_offset = 0.0
     if resume:
+        prepare_dir(run_dir)  # a read-only run dir is reported now, not at the first write
         restored = checkpoint.restore_latest(run_dir, state, expect=run.checkpoint_identity())
         for line, step in zip(restored.skipped, restored.skipped_steps, strict=True):
             moved = checkpoint.set_aside(run_dir, step)
@@ -197,10 +205,10 @@ def train(
         state = ppo.shard_state(restored.state, run.mesh)
         wall_offset = float(restored.meta.get("wall_s", 0.0))
         say(f"resumed {run_dir} at iteration {restored.step}")
-        log = logs.RunLog(run_dir, keep_until=restored.step)
+        log = _open_log(run_dir, keep_until=restored.step)
     else:
         prepare_run_dir(run_dir, config)
-        log = logs.RunLog(run_dir)
+        log = _open_log(run_dir)
 
     spec = run.env.task.curriculum
     start = int(state.iteration)
