@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+import errno
 import gc
 import logging
 import pathlib
@@ -58,6 +59,11 @@ def save(run_dir: pathlib.Path, step: int, state: Any, meta: dict, keep: int = 3
     """Write `state` (fetched to host memory first) and `meta` as checkpoint `step`."""
     host_state = jax.device_get(state)
     run_dir = pathlib.Path(run_dir)
+    with _quiet_absl():
+        _save(run_dir, step, host_state, meta, keep)
+
+
+def _save(run_dir: pathlib.Path, step: int, host_state: Any, meta: dict, keep: int) -> None:
     manager = _manager(run_dir, keep)
     try:
         manager.save(
@@ -73,6 +79,8 @@ def save(run_dir: pathlib.Path, step: int, state: Any, meta: dict, keep: int = 3
             shutil.rmtree(tmp, ignore_errors=True)
         if isinstance(e, OSError):
             raise
+        if "os_error_code=28" in str(e).replace("'", "") or "No space left" in str(e):
+            raise OSError(errno.ENOSPC, "No space left on device") from e
         raise OSError(_reason(e)) from e
     finally:
         manager.close()
@@ -120,19 +128,28 @@ def install_quiet_hook() -> None:
 
 
 @contextlib.contextmanager
-def _quiet_restore():
-    """Around a restore: orbax logs 'Failed to read Metadata file' through absl for every
-    damaged step (we report those ourselves), and tensorstore's stray callbacks (above)."""
+def _quiet_absl():
+    """orbax logs the failures it then raises (a damaged step, a full disk) through absl;
+    we report them ourselves, in one line."""
     absl = logging.getLogger("absl")
     level = absl.level
     absl.setLevel(logging.CRITICAL)
-    previous = sys.unraisablehook
-    install_quiet_hook()
     try:
         yield
     finally:
-        gc.collect()  # let stray callbacks fire while the hook is in place
         absl.setLevel(level)
+
+
+@contextlib.contextmanager
+def _quiet_restore():
+    """Around a restore: absl's log lines and tensorstore's stray callbacks (above)."""
+    previous = sys.unraisablehook
+    install_quiet_hook()
+    try:
+        with _quiet_absl():
+            yield
+            gc.collect()  # let stray callbacks fire while the hook is in place
+    finally:
         sys.unraisablehook = previous
 
 
@@ -173,33 +190,30 @@ def restore_latest(run_dir: pathlib.Path, template: Any, expect: dict | None = N
     if not found:
         raise CheckpointError(f"no checkpoint in {run_dir / CHECKPOINT_DIR}")
     template = jax.device_get(template)
-    manager = _manager(run_dir)
     skipped: list[str] = []
     skipped_steps: list[int] = []
-    try:
-        with _quiet_restore():
-            for step in reversed(found):
-                where = run_dir / CHECKPOINT_DIR / str(step)
-                try:
-                    meta = _read_meta(manager, step)
-                except Exception as e:  # noqa: BLE001  (orbax raises many kinds on bad files)
-                    skipped.append(f"{where}: unreadable ({_reason(e)})")
-                    skipped_steps.append(step)
-                    continue
-                mismatch = _differences({k: meta.get(k) for k in expect or {}}, expect or {})
-                if mismatch:
-                    raise CheckpointError(f"{where} is from another run: {'; '.join(mismatch)}")
-                try:
-                    state = _read_state(manager, step, template)
-                except Exception as e:  # noqa: BLE001
-                    skipped.append(f"{where}: unreadable ({_reason(e)})")
-                    skipped_steps.append(step)
-                    continue
-                return Restored(
-                    state=state, meta=meta, step=step, skipped=skipped, skipped_steps=skipped_steps
-                )
-    finally:
-        manager.close()
+    # the manager reads every step's metadata when built: inside the quiet block too
+    with _quiet_restore(), contextlib.closing(_manager(run_dir)) as manager:
+        for step in reversed(found):
+            where = run_dir / CHECKPOINT_DIR / str(step)
+            try:
+                meta = _read_meta(manager, step)
+            except Exception as e:  # noqa: BLE001  (orbax raises many kinds on bad files)
+                skipped.append(f"{where}: unreadable ({_reason(e)})")
+                skipped_steps.append(step)
+                continue
+            mismatch = _differences({k: meta.get(k) for k in expect or {}}, expect or {})
+            if mismatch:
+                raise CheckpointError(f"{where} is from another run: {'; '.join(mismatch)}")
+            try:
+                state = _read_state(manager, step, template)
+            except Exception as e:  # noqa: BLE001
+                skipped.append(f"{where}: unreadable ({_reason(e)})")
+                skipped_steps.append(step)
+                continue
+            return Restored(
+                state=state, meta=meta, step=step, skipped=skipped, skipped_steps=skipped_steps
+            )
     raise CheckpointError("no readable checkpoint: " + "; ".join(skipped))
 
 
