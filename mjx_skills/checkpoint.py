@@ -221,6 +221,11 @@ def set_aside(run_dir: pathlib.Path, step: int) -> pathlib.Path:
     """Move a damaged checkpoint out of the way (kept, renamed), so that the resumed run
     can write that step again."""
     src = run_dir / CHECKPOINT_DIR / str(step)
-    dst = run_dir / CHECKPOINT_DIR / f"damaged-{step}-{int(time.time())}"
+    stamp = time.strftime("%Y%m%d-%H%M%S")
+    dst = run_dir / CHECKPOINT_DIR / f"damaged-{step}-{stamp}"
+    n = 1
+    while dst.exists():
+        n += 1
+        dst = run_dir / CHECKPOINT_DIR / f"damaged-{step}-{stamp}-{n}"
     src.rename(dst)
     return dst
