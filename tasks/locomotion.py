@@ -11,6 +11,7 @@ import jax.numpy as jnp
 from flax import struct
 
 from mjx_skills.curricula import locomotion as curriculum
+from mjx_skills.rewards import action_rate_l2, joint_torque_l2, orientation_l2
 from mjx_skills.robot import RobotState
 from mjx_skills.task import CurriculumSpec, Task, weighted_reward
 
@@ -60,19 +61,6 @@ def params(mu: jax.Array) -> Params:
 # Reward terms: sign-free kernels named <quantity>_<kernel>.
 def forward_velocity_tracking(robot: RobotState, p: Params) -> jax.Array:
     return jnp.exp(-jnp.square(robot.trunk_lin_vel[0] - p.target_speed) / TRACKING_SIGMA**2)
-
-
-def joint_torque_l2(robot: RobotState) -> jax.Array:
-    return jnp.sum(jnp.square(robot.joint_torque))
-
-
-def action_rate_l2(action: jax.Array, last_action: jax.Array) -> jax.Array:
-    return jnp.sum(jnp.square(action - last_action))
-
-
-def orientation_l2(robot: RobotState) -> jax.Array:
-    """Squared horizontal part of gravity in the trunk frame: 0 when level."""
-    return jnp.sum(jnp.square(robot.gravity[:2]))
 
 
 def reward(robot: RobotState, action: jax.Array, last_action: jax.Array, p: Params, m: Memory):

@@ -22,6 +22,7 @@ import jax.numpy as jnp
 from flax import struct
 
 from mjx_skills.curricula import flip as curriculum
+from mjx_skills.rewards import joint_torque_l2
 from mjx_skills.robot import RobotState
 from mjx_skills.task import CurriculumSpec, Task, weighted_reward
 
@@ -82,9 +83,6 @@ def make_rotation_task(
 
     def off_axis_rate_l2(robot: RobotState) -> jax.Array:
         return jnp.square(robot.trunk_ang_vel[still])
-
-    def joint_torque_l2(robot: RobotState) -> jax.Array:
-        return jnp.sum(jnp.square(robot.joint_torque))
 
     def reward(robot, action, last_action, p, m):
         terms = {
