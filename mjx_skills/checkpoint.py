@@ -12,7 +12,6 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import errno
-import gc
 import logging
 import pathlib
 import shutil
@@ -142,15 +141,12 @@ def _quiet_absl():
 
 @contextlib.contextmanager
 def _quiet_restore():
-    """Around a restore: absl's log lines and tensorstore's stray callbacks (above)."""
-    previous = sys.unraisablehook
+    """Around a restore: absl's log lines, and tensorstore's stray callbacks (above). Those
+    can fire long after the restore returned, so the filtering hook stays installed (it
+    passes every other unraisable exception on)."""
     install_quiet_hook()
-    try:
-        with _quiet_absl():
-            yield
-            gc.collect()  # let stray callbacks fire while the hook is in place
-    finally:
-        sys.unraisablehook = previous
+    with _quiet_absl():
+        yield
 
 
 def _flatten(d: Any, prefix: str = "") -> dict:
