@@ -23,6 +23,8 @@ import jax
 import numpy as np
 import orbax.checkpoint as ocp
 
+from mjx_skills.config import flatten
+
 CHECKPOINT_DIR = "checkpoints"
 
 
@@ -149,18 +151,9 @@ def _quiet_restore():
         yield
 
 
-def _flatten(d: Any, prefix: str = "") -> dict:
-    if not isinstance(d, dict):
-        return {prefix.rstrip("."): d}
-    out = {}
-    for k, v in d.items():
-        out |= _flatten(v, f"{prefix}{k}.")
-    return out
-
-
 def _differences(saved: dict, expected: dict) -> list[str]:
     """'key: checkpoint X, this run Y' for each flattened key that differs."""
-    a, b = _flatten(saved), _flatten(expected)
+    a, b = flatten(saved), flatten(expected)
     return [
         f"{k}: checkpoint {a.get(k)!r}, this run {b.get(k)!r}"
         for k in sorted(set(a) | set(b))

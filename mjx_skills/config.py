@@ -89,6 +89,14 @@ PRESETS: dict[str, TrainConfig] = {
 }
 
 
+def flatten(d: dict, prefix: str = "") -> dict[str, Any]:
+    """A nested config dict as {"ppo.num_envs": 8192, ...}."""
+    out: dict[str, Any] = {}
+    for k, v in d.items():
+        out |= flatten(v, f"{prefix}{k}.") if isinstance(v, dict) else {f"{prefix}{k}": v}
+    return out
+
+
 def override(config: TrainConfig, **fields: Any) -> TrainConfig:
     """Replace fields by name; `ppo.x` / `env.x` names reach the nested configs. None skips."""
     top, ppo, env = {}, {}, {}

@@ -38,9 +38,8 @@ with contextlib.redirect_stdout(io.StringIO()):
     from mujoco import mjx
 
 from mjx_skills.robot import GO1, RobotIndex, RobotSpec, RobotState, robot_state
-from mjx_skills.task import Memory, Params, Task
+from mjx_skills.task import CONTROL_DT, Memory, Params, Task
 
-CONTROL_DT = 0.01
 OBS_VARIANTS = ("full", "reduced")
 
 

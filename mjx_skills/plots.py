@@ -15,6 +15,7 @@ from collections import defaultdict
 
 import numpy as np
 
+from mjx_skills.config import flatten
 from mjx_skills.logs import CONFIG, METRICS, read_metrics
 from mjx_skills.tasks import get_task
 
@@ -48,17 +49,10 @@ def label(config: dict) -> str:
     return f"{obs}-{net}"
 
 
-def _flat(d: dict, prefix: str = "") -> dict:
-    out = {}
-    for k, v in d.items():
-        out |= _flat(v, f"{prefix}{k}.") if isinstance(v, dict) else {f"{prefix}{k}": v}
-    return out
-
-
 def group_labels(configs: list[dict]) -> list[str]:
     """One label per config: runs that differ only by seed share it; runs that differ in
     more get the paper's label plus the settings that tell them apart."""
-    flat = [{k: v for k, v in _flat(c).items() if k != "seed"} for c in configs]
+    flat = [{k: v for k, v in flatten(c).items() if k != "seed"} for c in configs]
     base = [label(c) for c in configs]
     labels = []
     for i, f in enumerate(flat):

@@ -224,14 +224,18 @@ def rollout(
     return env_state, transitions, outs
 
 
-def episode_totals(outs: StepOutput, mu: jax.Array) -> dict[str, jax.Array]:
-    """Sums over the episodes that finished in a rollout at curriculum value `mu`
-    (to be psum'd across devices).
+def counted_episodes(outs: StepOutput, mu: jax.Array) -> jax.Array:
+    """Episodes that finished in a rollout at curriculum value `mu` [T, B].
 
     Episodes that started before the last advance were played at an easier mu: counting
     them would let mu run ahead of the policy (an episode spans many iterations).
     """
-    done = (outs.done & (outs.episode_mu == mu)).astype(jnp.float32)
+    return outs.done & (outs.episode_mu == mu)
+
+
+def episode_totals(outs: StepOutput, counted: jax.Array) -> dict[str, jax.Array]:
+    """Sums over the `counted` episodes (to be psum'd across devices)."""
+    done = counted.astype(jnp.float32)
     return {
         "episodes": done.sum(),
         "return_sum": (done * outs.episode_return).sum(),
@@ -243,11 +247,10 @@ def episode_totals(outs: StepOutput, mu: jax.Array) -> dict[str, jax.Array]:
     }
 
 
-def episode_maxima(outs: StepOutput, mu: jax.Array) -> dict[str, jax.Array]:
-    """Largest per-episode task stat over the episodes counted by `episode_totals`."""
-    done = outs.done & (outs.episode_mu == mu)
+def episode_maxima(outs: StepOutput, counted: jax.Array) -> dict[str, jax.Array]:
+    """Largest per-episode task stat over the `counted` episodes."""
     return {
-        f"episode/{k}_max": jnp.max(jnp.where(done, v, -jnp.inf))
+        f"episode/{k}_max": jnp.max(jnp.where(counted, v, -jnp.inf))
         for k, v in outs.episode_stats.items()
     }
 
@@ -313,7 +316,8 @@ def make_iteration(env: Env, networks, optimizer, cfg: PPOConfig, mesh: Mesh):
             )
 
         # 3. Curriculum: the threshold rule on the episodes that finished, all devices.
-        totals = jax.lax.psum(episode_totals(outs, mu), AXIS)
+        counted = counted_episodes(outs, mu)
+        totals = jax.lax.psum(episode_totals(outs, counted), AXIS)
         curriculum = threshold.advance(ts.curriculum, totals["return_sum"], totals["episodes"])
 
         # 4. SGD epochs on the batch-major data.
@@ -327,7 +331,7 @@ def make_iteration(env: Env, networks, optimizer, cfg: PPOConfig, mesh: Mesh):
             **{f"reward/{k}": v.mean() for k, v in outs.terms.items()},
             "step_reward": outs.reward.mean(),
         }
-        maxima = jax.lax.pmax(episode_maxima(outs, mu), AXIS)
+        maxima = jax.lax.pmax(episode_maxima(outs, counted), AXIS)
         metrics = totals | maxima | jax.lax.pmean(means, AXIS)  # totals are already summed
         new_state = TrainState(
             params=params,

@@ -18,6 +18,8 @@ import jax.numpy as jnp
 
 from mjx_skills.robot import RobotState
 
+CONTROL_DT = 0.01  # s: the policy runs at 100 Hz
+
 Params = Any  # a flax struct of task parameters; must have a `termination_penalty` field
 Memory = Any  # a pytree the task keeps per episode (e.g. accumulated pitch)
 

@@ -13,9 +13,8 @@ from flax import struct
 from mjx_skills.curricula import locomotion as curriculum
 from mjx_skills.rewards import action_rate_l2, joint_torque_l2, orientation_l2
 from mjx_skills.robot import RobotState
-from mjx_skills.task import CurriculumSpec, Task, weighted_reward
+from mjx_skills.task import CONTROL_DT, CurriculumSpec, Task, weighted_reward
 
-CONTROL_DT = 0.01
 EPISODE_LENGTH = 500  # 5 s: long enough to reach and hold the target speed
 SETTLE_STEPS = 100  # the first 1 s (accelerating) does not count towards success
 SUCCESS_TOLERANCE = 0.3  # m/s, mean |v_x - target| over the rest of the episode

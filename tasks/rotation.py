@@ -24,9 +24,8 @@ from flax import struct
 from mjx_skills.curricula import flip as curriculum
 from mjx_skills.rewards import joint_torque_l2
 from mjx_skills.robot import RobotState
-from mjx_skills.task import CurriculumSpec, Task, weighted_reward
+from mjx_skills.task import CONTROL_DT, CurriculumSpec, Task, weighted_reward
 
-CONTROL_DT = 0.01
 FULL_TURN = 2.0 * math.pi
 TRUNK_HALF_SIZES = (0.125, 0.04, 0.057)  # the trunk collision box of assets/go1.xml
 AXES = {"roll": 0, "pitch": 1, "yaw": 2}
