@@ -252,7 +252,10 @@ def train(
                 }
                 if it == start + 1:
                     row["compile_s"] = dt
-                last = it == total or flag["stop"] or (stop_after and it - start >= stop_after)
+                # read the flag once: a signal arriving later in this iteration is handled
+                # at the next boundary, so "saved at N" is never said without the save
+                stop = flag["stop"]
+                last = it == total or stop or (stop_after and it - start >= stop_after)
                 if (config.eval_every and it % config.eval_every == 0) or last:
                     row |= run.eval_row(state)
                 log.write(row)
@@ -263,8 +266,8 @@ def train(
                 if it % config.checkpoint_every == 0 or last or timed:
                     save(it, row["wall_s"])
                     last_save = time.perf_counter()
-                if flag["stop"]:
-                    say(f"{flag['stop']}: saved checkpoint at iteration {it} in {run_dir}")
+                if stop:
+                    say(f"{stop}: saved checkpoint at iteration {it} in {run_dir}")
                     break
                 if stop_after and it - start >= stop_after:
                     break
