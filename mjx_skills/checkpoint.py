@@ -12,6 +12,7 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import errno
+import json
 import logging
 import pathlib
 import shutil
@@ -153,7 +154,8 @@ def _quiet_restore():
 
 def _differences(saved: dict, expected: dict) -> list[str]:
     """'key: checkpoint X, this run Y' for each flattened key that differs."""
-    a, b = flatten(saved), flatten(expected)
+    # compared as JSON sees them (the meta was saved as JSON: tuples come back as lists)
+    a, b = (flatten(json.loads(json.dumps(d))) for d in (saved, expected))
     return [
         f"{k}: checkpoint {a.get(k)!r}, this run {b.get(k)!r}"
         for k in sorted(set(a) | set(b))

@@ -1,6 +1,7 @@
 """`mjx-skills`: the command line.
 
-    mjx-skills train TASK [--preset cpu|gpu|tiny] [--num-envs N] [--steps N] ...
+    mjx-skills train TASK [--preset cpu|gpu|tiny] [--num-envs N] [--steps N]
+                    [--task-option NAME=VALUE] ...
     mjx-skills train --resume RUN_DIR [--steps N]
     mjx-skills tasks [--json]
     mjx-skills sweep TASK --obs full,reduced --net small,large [--seeds N] [--steps N]
@@ -93,6 +94,14 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--filter-cutoff", type=_finite_float, dest="filter_cutoff", help="Hz, < 7.5")
     t.add_argument("--mu-init", type=_finite_float, dest="mu_init", help="starting mu in [0, 1]")
     t.add_argument("--devices", type=_positive_int, help="use the first N local devices")
+    t.add_argument(
+        "--task-option",
+        type=_task_option,
+        action="append",
+        dest="task_options",
+        metavar="NAME=VALUE",
+        help="a task option, e.g. obstacle_height=0.5 (see `mjx-skills tasks`)",
+    )
     t.add_argument("--quiet", action="store_true", help="no progress display")
 
     k = sub.add_parser("tasks", help="list the tasks")
@@ -127,6 +136,13 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _task_option(text: str) -> tuple[str, float]:
+    name, eq, value = text.partition("=")
+    if not eq or not name.strip():
+        raise argparse.ArgumentTypeError(f"expected NAME=VALUE, got {text!r}")
+    return name.strip(), _finite_float(value)
+
+
 def _names_list(text: str) -> list[str]:
     names = [t.strip() for t in text.split(",") if t.strip()]
     if not names:
@@ -156,14 +172,17 @@ def _size(text: str) -> tuple[int, int]:
 
 
 def cmd_tasks(args) -> int:
-    from mjx_skills.tasks import TASKS
+    from mjx_skills.tasks import TASKS, task_options
 
-    summaries = [t.summary() for t in TASKS.values()]
+    summaries = [t.summary() | {"options": task_options(n)} for n, t in TASKS.items()]
     if args.json:
         print(json.dumps(summaries, indent=2))
     else:
         for s in summaries:
             print(f"{s['name']:<14} {s['description']}\n{'':<14} curriculum: {s['curriculum']}")
+            if s["options"]:
+                opts = ", ".join(f"{k}={v:g}" for k, v in s["options"].items())
+                print(f"{'':<14} options (--task-option): {opts}")
     return 0
 
 
@@ -195,6 +214,8 @@ def _train_config(args):
         config = load_run_config(args.resume)
         if args.task and args.task != config.task:
             raise UsageError(f"{args.resume} is a {config.task!r} run, not {args.task!r}")
+        if args.task_options:
+            raise UsageError("--resume continues the saved config; cannot change task options")
         changed = {k: v for k, v in overrides.items() if v is not None}
         allowed = {"total_steps", "eval_every", "checkpoint_every"}
         if set(changed) - allowed:
@@ -203,9 +224,10 @@ def _train_config(args):
         return override(config, **changed)
     if not args.task:
         raise UsageError("train needs a TASK (see `mjx-skills tasks`) or --resume RUN_DIR")
-    get_task(args.task)  # unknown task -> ValueError
+    options = tuple(dict(args.task_options or ()).items())  # the last of a repeated name wins
+    get_task(args.task, dict(options))  # unknown task or option, bad value -> ValueError
     preset = args.preset or ("cpu" if jax.default_backend() == "cpu" else "gpu")
-    return override(PRESETS[preset], task=args.task, **overrides)
+    return override(PRESETS[preset], task=args.task, task_options=options, **overrides)
 
 
 def cmd_train(args) -> int:

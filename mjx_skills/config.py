@@ -19,6 +19,8 @@ from mjx_skills.ppo import PPOConfig
 @dataclasses.dataclass(frozen=True)
 class TrainConfig:
     task: str = "locomotion"
+    # (name, value) pairs passed to the task's `make`, e.g. (("obstacle_height", 0.5),)
+    task_options: tuple[tuple[str, float], ...] = ()
     total_steps: int = 200_000_000  # env (control) steps
     seed: int = 0
     eval_every: int = 25  # iterations between evaluations (0: only at the end)
@@ -47,6 +49,9 @@ class TrainConfig:
             raise ValueError(f"mu_init must be in [0, 1], got {self.mu_init}")
         if not 0 <= self.seed < 2**31:
             raise ValueError(f"seed must be in [0, 2^31), got {self.seed}")
+        from mjx_skills.tasks import get_task
+
+        get_task(self.task, dict(self.task_options))  # unknown task or option, bad value
         self.ppo.validate(num_devices)
         self.env.validate()
 
@@ -58,7 +63,8 @@ class TrainConfig:
         d = dict(d)
         ppo = PPOConfig(**d.pop("ppo", {}))
         env = EnvConfig(**d.pop("env", {}))
-        return cls(**d, ppo=ppo, env=env)
+        options = tuple((str(k), float(v)) for k, v in d.pop("task_options", ()))
+        return cls(**d, task_options=options, ppo=ppo, env=env)
 
 
 PRESETS: dict[str, TrainConfig] = {

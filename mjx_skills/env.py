@@ -179,6 +179,30 @@ def load_model(scene: str) -> mujoco.MjModel:
     return mujoco.MjModel.from_xml_path(str(path))
 
 
+def contact_pair_geoms(model: mujoco.MjModel, names: tuple[str, ...]) -> np.ndarray:
+    """[n, 2] geom ids of the named <pair>s (a task's `contact_pairs`)."""
+    ids = []
+    for name in names:
+        i = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_PAIR, name)
+        if i < 0:
+            raise ValueError(f"the scene has no contact pair named {name!r}")
+        ids.append((model.pair_geom1[i], model.pair_geom2[i]))
+    return np.array(ids, np.int32).reshape(len(names), 2)
+
+
+def touching(data: mjx.Data, pair_geoms: np.ndarray) -> jax.Array:
+    """[n] bool: which of the pairs (geom ids [n, 2]) are in contact (distance < 0).
+
+    MJX keeps a fixed-size contact array per model; each slot names its two geoms (in
+    either order) and is active when its distance is negative.
+    """
+    contact = data._impl.contact  # MJX (impl=jax) keeps the contacts in its private part
+    a, b = contact.geom[:, 0], contact.geom[:, 1]
+    g1, g2 = pair_geoms[:, 0:1], pair_geoms[:, 1:2]
+    same = ((a == g1) & (b == g2)) | ((a == g2) & (b == g1))
+    return jnp.any(same & (contact.dist < 0.0), axis=1)
+
+
 class Env:
     """A quadruped env for one task. Static after construction; `reset`/`step` are pure."""
 
@@ -192,6 +216,7 @@ class Env:
                 f"the {CONTROL_DT} s control period"
             )
         self.index = RobotIndex.resolve(self.mj_model, robot)
+        self._pair_geoms = contact_pair_geoms(self.mj_model, task.contact_pairs)
         self.model = mjx.put_model(self.mj_model, impl=config.impl)
         self._data_template = mjx.make_data(self.model)
         self._b, self._a = butterworth2(config.filter_cutoff_hz, 1.0 / CONTROL_DT)
@@ -239,14 +264,19 @@ class Env:
         qvel = c.init_vel_noise * jax.random.uniform(
             kv, (self.mj_model.nv,), minval=-1.0, maxval=1.0
         )
+        mocap_pos, mocap_quat = self._data_template.mocap_pos, self._data_template.mocap_quat
+        if self.task.place_mocap is not None:
+            mocap_pos, mocap_quat = self.task.place_mocap(params)
         physics = PhysicsState(
             qpos=qpos,
             qvel=qvel,
             qacc_warmstart=jnp.zeros(self.mj_model.nv),
-            mocap_pos=self._data_template.mocap_pos if self.mj_model.nmocap else None,
-            mocap_quat=self._data_template.mocap_quat if self.mj_model.nmocap else None,
+            mocap_pos=mocap_pos if self.mj_model.nmocap else None,
+            mocap_quat=mocap_quat if self.mj_model.nmocap else None,
         )
-        robot = robot_state(idx, qpos, qvel, jnp.zeros(self.action_size))
+        robot = robot_state(
+            idx, qpos, qvel, jnp.zeros(self.action_size), jnp.zeros(len(self._pair_geoms))
+        )
         last_action = jnp.zeros(self.action_size)
         return EnvState(
             physics=physics,
@@ -262,18 +292,28 @@ class Env:
 
     def physics_step(
         self, physics: PhysicsState, ctrl: jax.Array
-    ) -> tuple[PhysicsState, jax.Array]:
-        """`substeps` MJX steps at fixed ctrl; returns the new state and actuator forces."""
+    ) -> tuple[PhysicsState, jax.Array, jax.Array]:
+        """`substeps` MJX steps at fixed ctrl. Returns the new state, the actuator forces
+        and which of the task's contact pairs touched in any substep (1.0 / 0.0)."""
         data = self._data_template.replace(
             qpos=physics.qpos, qvel=physics.qvel, qacc_warmstart=physics.qacc_warmstart, ctrl=ctrl
         )
         if physics.mocap_pos is not None:
             data = data.replace(mocap_pos=physics.mocap_pos, mocap_quat=physics.mocap_quat)
-        data = jax.lax.fori_loop(
-            0, self.config.substeps, lambda _, d: mjx.step(self.model, d), data
+        pairs = self._pair_geoms
+
+        def substep(_, carry):
+            d, touched = carry
+            d = mjx.step(self.model, d)
+            if len(pairs):  # static: tasks that read no contacts pay nothing for it
+                touched = touched | touching(d, pairs)
+            return d, touched
+
+        data, touched = jax.lax.fori_loop(
+            0, self.config.substeps, substep, (data, jnp.zeros(len(pairs), bool))
         )
         new = physics.replace(qpos=data.qpos, qvel=data.qvel, qacc_warmstart=data.qacc_warmstart)
-        return new, data.actuator_force
+        return new, data.actuator_force, touched.astype(jnp.float32)
 
     def step(
         self, state: EnvState, action: jax.Array, mu: jax.Array
@@ -283,7 +323,7 @@ class Env:
         task, idx = self.task, self.index
         action = jnp.clip(action, -1.0, 1.0)
         filt, ctrl = filter_step(self._b, self._a, state.filter, self.joint_targets(action))
-        physics, torque = self.physics_step(state.physics, ctrl)
+        physics, torque, contacts = self.physics_step(state.physics, ctrl)
 
         diverged = ~(
             jnp.all(jnp.isfinite(physics.qpos))
@@ -292,7 +332,13 @@ class Env:
         )
         # Keep NaNs out of everything computed below; the env is reset anyway.
         safe = jax.tree.map(lambda new, old: jnp.where(diverged, old, new), physics, state.physics)
-        robot = robot_state(idx, safe.qpos, safe.qvel, jnp.where(diverged, 0.0, torque))
+        robot = robot_state(
+            idx,
+            safe.qpos,
+            safe.qvel,
+            jnp.where(diverged, 0.0, torque),
+            jnp.where(diverged, 0.0, contacts),
+        )
 
         p = task.params(state.mu)
         reward, terms = task.reward(robot, action, state.last_action, p, state.memory)

@@ -70,6 +70,11 @@ def y_value(row: dict, y: str, value_of) -> float | None:
     return row.get(key)
 
 
+def _task(config: dict):
+    """The task of a saved run config, with its options (they set the curriculum values)."""
+    return get_task(config["task"], dict(config.get("task_options", ())))
+
+
 def curves(dirs: list[pathlib.Path], x: str = "env_steps", y: str = "curriculum") -> dict:
     """{label: (x grid, mean, min, max, n_seeds)}; runs of one label share a grid."""
     if x not in X_AXES:
@@ -79,7 +84,7 @@ def curves(dirs: list[pathlib.Path], x: str = "env_steps", y: str = "curriculum"
     groups: dict[str, list[tuple[np.ndarray, np.ndarray]]] = defaultdict(list)
     configs = [json.loads((d / CONFIG).read_text()) for d in dirs]
     for d, config, name in zip(dirs, configs, group_labels(configs), strict=True):
-        spec = get_task(config["task"]).curriculum
+        spec = _task(config).curriculum
         rows = [r for r in read_metrics(d) if y_value(r, y, spec.value) is not None]
         if not rows:
             continue
@@ -97,8 +102,8 @@ def curves(dirs: list[pathlib.Path], x: str = "env_steps", y: str = "curriculum"
 def y_label(dirs: list[pathlib.Path], y: str) -> str:
     if y != "curriculum":
         return {"return": "mean episode return", "success": "eval success rate"}[y]
-    tasks = {json.loads((d / CONFIG).read_text())["task"] for d in dirs}
-    specs = {(get_task(t).curriculum.quantity, get_task(t).curriculum.unit) for t in tasks}
+    tasks = [_task(json.loads((d / CONFIG).read_text())) for d in dirs]
+    specs = {(t.curriculum.quantity, t.curriculum.unit) for t in tasks}
     return "; ".join(f"{q} ({u})" for q, u in sorted(specs))
 
 

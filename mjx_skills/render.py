@@ -96,12 +96,16 @@ def frames(
     every: int = 1,
     camera: str = "track",
     size: tuple[int, int] = (320, 240),
+    mocap_pos: np.ndarray | None = None,
 ) -> list[np.ndarray]:
-    """RGB frames [H, W, 3] of every `every`-th qpos."""
+    """RGB frames [H, W, 3] of every `every`-th qpos, with the scene's mocap bodies
+    (obstacles) at `mocap_pos` [nmocap, 3] when given."""
     if camera not in [model.camera(i).name for i in range(model.ncam)]:
         names = ", ".join(model.camera(i).name for i in range(model.ncam))
         raise ValueError(f"no camera {camera!r} in the scene; cameras: {names}")
     data = mujoco.MjData(model)
+    if mocap_pos is not None:
+        data.mocap_pos[:] = mocap_pos
     width, height = size
     out = []
     with mujoco.Renderer(model, height=height, width=width) as renderer:
@@ -167,11 +171,15 @@ def render_run(
     qpos, outs = rollout(run, state, mu, episodes)
     spec = run.env.task.curriculum
     value = float(spec.value(mu))
+    task = run.env.task
+    mocap = None
+    if task.place_mocap is not None:  # the obstacle where the episodes at this mu had it
+        mocap = np.asarray(task.place_mocap(task.params(jnp.float32(mu)))[0])
     images, successes = [], []
     for e, q in enumerate(episode_qpos(qpos, np.asarray(outs.done))):
         ends = np.flatnonzero(np.asarray(outs.done)[:, e])
         successes.append(bool(np.asarray(outs.success)[ends[0], e]) if ends.size else False)
-        for k, img in enumerate(frames(run.env.mj_model, q, every, camera, size)):
+        for k, img in enumerate(frames(run.env.mj_model, q, every, camera, size, mocap)):
             t = k * every * run.env.dt
             label = f"mu {mu:.2f} | {value:.3g} {spec.unit} | ep {e} | {t:.2f} s"
             images.append(caption(img, label))

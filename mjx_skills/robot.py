@@ -96,6 +96,8 @@ class RobotState:
     joint_pos: jax.Array  # [12]
     joint_vel: jax.Array  # [12]
     joint_torque: jax.Array  # [12]
+    # [len(task.contact_pairs)]: 1.0 where that contact pair touched in the control step
+    contacts: jax.Array = struct.field(default_factory=lambda: jnp.zeros((0,)))
 
 
 def rotate_inverse(quat: jax.Array, v: jax.Array) -> jax.Array:
@@ -107,7 +109,11 @@ def rotate_inverse(quat: jax.Array, v: jax.Array) -> jax.Array:
 
 
 def robot_state(
-    index: RobotIndex, qpos: jax.Array, qvel: jax.Array, torque: jax.Array
+    index: RobotIndex,
+    qpos: jax.Array,
+    qvel: jax.Array,
+    torque: jax.Array,
+    contacts: jax.Array | None = None,
 ) -> RobotState:
     """Build the task-facing robot state of one env from its generalised coordinates."""
     quat = qpos[3:7] / jnp.linalg.norm(qpos[3:7])
@@ -122,4 +128,5 @@ def robot_state(
         joint_pos=qpos[index.qpos_joints],
         joint_vel=qvel[index.qvel_joints],
         joint_torque=torque,
+        contacts=jnp.zeros((0,)) if contacts is None else contacts,
     )

@@ -53,6 +53,12 @@ class Task:
     command: Callable[[Params], jax.Array]  # task inputs appended to the observation
     # per-episode numbers to log (mean and max over finished episodes), e.g. max rotation
     episode_stats: Callable[[Memory], dict[str, jax.Array]] = lambda memory: {}
+    # names of the scene's <pair>s the task reads: `RobotState.contacts[k]` is 1 when pair
+    # k touched during the control step's substeps (e.g. a leg on an obstacle)
+    contact_pairs: tuple[str, ...] = ()
+    # params -> (mocap_pos [nmocap, 3], mocap_quat [nmocap, 4]): where the scene's mocap
+    # bodies (obstacles, platforms, walls) stand in an episode; None keeps the MJCF poses
+    place_mocap: Callable[[Params], tuple[jax.Array, jax.Array]] | None = None
 
     def summary(self) -> dict:
         c = self.curriculum

@@ -47,7 +47,9 @@ class Run:
     def build(cls, config: TrainConfig, devices=None) -> Run:
         devices = tuple(devices if devices is not None else jax.local_devices())
         config.validate(len(devices))
-        parts = _build(config.task, config.ppo, config.env, config.eval_envs, devices)
+        parts = _build(
+            config.task, config.task_options, config.ppo, config.env, config.eval_envs, devices
+        )
         return cls(config, *parts)
 
     def initial_state(self) -> ppo.TrainState:
@@ -73,10 +75,12 @@ class Run:
 
 
 @functools.lru_cache(maxsize=8)
-def _build(task: str, ppo_cfg: ppo.PPOConfig, env_cfg, eval_envs: int, devices: tuple):
+def _build(
+    task: str, options: tuple, ppo_cfg: ppo.PPOConfig, env_cfg, eval_envs: int, devices: tuple
+):
     """Env, networks and compiled functions, shared by runs of the same shape (a resumed
     run in the same process reuses the compiled iteration)."""
-    env = Env(get_task(task), env_cfg)
+    env = Env(get_task(task, dict(options)), env_cfg)
     networks = ppo.make_networks(env, ppo_cfg)
     optimizer = ppo.make_optimizer(ppo_cfg)
     mesh = ppo.make_mesh(list(devices))

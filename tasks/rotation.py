@@ -22,12 +22,12 @@ import jax.numpy as jnp
 from flax import struct
 
 from mjx_skills.curricula import flip as curriculum
+from mjx_skills.posture import on_feet, trunk_clearance
 from mjx_skills.rewards import joint_torque_l2
 from mjx_skills.robot import RobotState
 from mjx_skills.task import CONTROL_DT, CurriculumSpec, Task, weighted_reward
 
 FULL_TURN = 2.0 * math.pi
-TRUNK_HALF_SIZES = (0.125, 0.04, 0.057)  # the trunk collision box of assets/go1.xml
 AXES = {"roll": 0, "pitch": 1, "yaw": 2}
 
 
@@ -45,19 +45,6 @@ class Memory:
 
 def params(mu: jax.Array) -> Params:
     return Params(termination_penalty=jnp.asarray(curriculum.termination_penalty(mu), jnp.float32))
-
-
-def trunk_clearance(robot: RobotState) -> jax.Array:
-    """Height of the trunk box's lowest corner above the floor (m)."""
-    w, x, y, z = robot.trunk_quat
-    # world-z components of the trunk's body axes (third row of the rotation matrix)
-    rz = jnp.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)])
-    return robot.trunk_pos[2] - jnp.sum(jnp.abs(rz) * jnp.asarray(TRUNK_HALF_SIZES))
-
-
-def on_feet(robot: RobotState, min_up: float = 0.9, min_clearance: float = 0.05) -> jax.Array:
-    """Upright (trunk z axis near world up) with the trunk well clear of the ground."""
-    return (-robot.gravity[2] > min_up) & (trunk_clearance(robot) > min_clearance)
 
 
 def make_rotation_task(

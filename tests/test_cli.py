@@ -72,6 +72,10 @@ def tiny_run_dir(path, **fields):
         (["locomotion", "--preset", "huge"], "--preset"),
         (["locomotion", "--no-such-flag"], "--no-such-flag"),
         ([], "TASK"),
+        (["running_jump", "--task-option", "height=0.5"], "no option 'height'"),
+        (["running_jump", "--task-option", "obstacle_height=2"], "obstacle_height must be in"),
+        (["running_jump", "--task-option", "obstacle_height"], "NAME=VALUE"),
+        (["locomotion", "--task-option", "obstacle_height=0.3"], "no option"),
     ],
 )
 def test_bad_train_arguments(capsys, in_tmp, args, words):
@@ -125,6 +129,7 @@ def test_resume_unreadable_config(capsys, in_tmp):
         (["--obs", "reduced"], "cannot change env.obs"),
         (["--num-envs", "32"], "cannot change ppo.num_envs"),
         (["--seed", "3"], "cannot change seed"),
+        (["--task-option", "obstacle_height=0.3"], "cannot change task options"),
     ],
 )
 def test_resume_cannot_change_structure(capsys, in_tmp, args, words):
@@ -191,7 +196,21 @@ def test_tasks_json(capsys):
         assert {"name", "curriculum", "description"} <= set(t)
         assert all(isinstance(t[k], str) and t[k] for k in ("name", "curriculum", "description"))
     assert "locomotion" in [t["name"] for t in tasks]
+    by_name = {t["name"]: t for t in tasks}
+    assert {"running_jump", "backflip", "barrel_roll"} <= set(by_name)
+    assert by_name["running_jump"]["options"] == {"obstacle_height": 0.4}
+    assert by_name["locomotion"]["options"] == {}
     assert err == ""
+
+
+def test_task_options_reach_the_saved_config(in_tmp):
+    from mjx_skills.config import PRESETS, TrainConfig, override
+
+    config = override(
+        PRESETS["tiny"], task="running_jump", task_options=(("obstacle_height", 0.3),)
+    )
+    back = TrainConfig.from_dict(json.loads(json.dumps(config.to_dict())))
+    assert back == config and hash(back) == hash(config)
 
 
 def test_tasks_text(capsys):

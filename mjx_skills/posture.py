@@ -1,0 +1,24 @@
+"""How the trunk sits: clearance above the floor and "on its feet", shared by the tasks
+whose success is a landing (flips, jumps)."""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+
+from mjx_skills.robot import RobotState
+
+TRUNK_HALF_SIZES = (0.125, 0.04, 0.057)  # the trunk collision box of assets/go1.xml
+
+
+def trunk_clearance(robot: RobotState) -> jax.Array:
+    """Height of the trunk box's lowest corner above the floor (m)."""
+    w, x, y, z = robot.trunk_quat
+    # world-z components of the trunk's body axes (third row of the rotation matrix)
+    rz = jnp.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)])
+    return robot.trunk_pos[2] - jnp.sum(jnp.abs(rz) * jnp.asarray(TRUNK_HALF_SIZES))
+
+
+def on_feet(robot: RobotState, min_up: float = 0.9, min_clearance: float = 0.05) -> jax.Array:
+    """Upright (trunk z axis near world up) with the trunk well clear of the ground."""
+    return (-robot.gravity[2] > min_up) & (trunk_clearance(robot) > min_clearance)

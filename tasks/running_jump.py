@@ -1,0 +1,230 @@
+"""Running jump: run up and clear an obstacle whose height the curriculum raises
+(environment-driven), from none at mu = 0 to the target height (0.40 m) at mu = 1.
+
+The obstacle is a mocap box across the run-up (assets/scene_obstacle.xml), placed from
+mu at each reset. The paper's reward terms, sign-free with signed weights below:
+- `forward_velocity`: the trunk's forward speed, capped (run at the obstacle);
+- `joint_torque_l2`;
+- `trajectory_deviation_l2`: squared distance of the trunk's height from a guiding
+  trajectory, a clamped cubic spline of height over forward position that rises over the
+  obstacle, whose knots follow the obstacle's height (so the robot jumps, instead of
+  stopping before the obstacle or pushing through it);
+- `obstacle_contact`: 1 while any robot geom (trunk, feet, calves) touches the obstacle;
+- early termination (falling, tilting over, leaving the lane), with a fixed penalty.
+The policy sees the obstacle's height; only the full observation says where it is.
+Success: the trunk passes the obstacle's far side without any contact with it, lands on
+its feet and stays on them (upright, trunk clear of the ground) for 1 s.
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+from flax import struct
+
+from mjx_skills.curricula import running_jump as curriculum
+from mjx_skills.posture import on_feet, trunk_clearance
+from mjx_skills.rewards import joint_torque_l2
+from mjx_skills.robot import RobotState
+from mjx_skills.spline import ClampedSpline
+from mjx_skills.task import CONTROL_DT, CurriculumSpec, Task, weighted_reward
+
+EPISODE_LENGTH = 300  # 3 s: 1.5 m of run-up, the jump, and 1 s on the feet after it
+OBSTACLE_X = 1.6  # m: the obstacle's centre (its front face is 1.5 m ahead of the start)
+OBSTACLE_HALF_SIZE = (0.1, 2.0, 0.5)  # the box of scene_obstacle.xml: 0.2 m deep, 4 m wide
+RUN_HEIGHT = 0.28  # m: the trunk's height when running (the home pose's)
+JUMP_CLEARANCE = 0.25  # m: trunk centre above the obstacle's top at the peak (legs tucked)
+KNOTS_X = (-0.9, -0.45, 0.0, 0.45, 0.9)  # m from the obstacle's centre
+KNOTS_LIFT = (0.0, 0.7, 1.0, 0.7, 0.0)  # each knot's share of the peak's rise
+MAX_SPEED = 3.0  # m/s: forward speed beyond this earns no more
+MAX_TILT = 1.0  # rad between the trunk's up axis and the world's
+LANE_HALF_WIDTH = 1.0  # m: the run-up lane; the obstacle is wider, so it cannot be avoided
+HOLD_STEPS = 100  # 1 s on the feet after landing
+TERMINATION_PENALTY = 5.0
+
+# the pairs of assets/scene_obstacle.xml the task reads, in this order
+OBSTACLE_PAIRS = tuple(
+    f"{g}_obstacle"
+    for g in (
+        "trunk",
+        *(f"{leg}_{part}" for part in ("foot", "calf") for leg in "FR FL RR RL".split()),
+    )
+)
+FOOT_FLOOR_PAIRS = tuple(f"{leg}_foot_floor" for leg in ("FR", "FL", "RR", "RL"))
+
+WEIGHTS = {
+    "forward_velocity": 1.0,
+    "joint_torque_l2": -2e-4,
+    "trajectory_deviation_l2": -20.0,
+    "obstacle_contact": -10.0,
+}
+# R_bar: running the 3 s near the 3 m/s cap earns up to ~9 of forward-velocity reward
+# (dt-scaled); a run at ~2 m/s that clears the obstacle cleanly, net of torque and
+# deviation, earns ~6. 5.0 asks for that before the obstacle grows, and is out of reach of
+# a policy that stops at the obstacle or runs into it (contact costs 0.1 a step). The step
+# of 0.02 raises the obstacle by 9 mm (0.45 m over 50 advances): a policy that clears one
+# height clears the next with the same motion, scaled slightly.
+THRESHOLD = 5.0
+STEP = 0.02
+
+GUIDE = ClampedSpline.through(KNOTS_X)
+
+
+@struct.dataclass
+class Params:
+    obstacle_height: jax.Array  # m, top of the obstacle above the floor
+    termination_penalty: jax.Array
+
+
+@struct.dataclass
+class Memory:
+    touched: jax.Array  # any robot-obstacle contact so far (bool)
+    passed: jax.Array  # the whole trunk is past the obstacle's far side (bool)
+    landed: jax.Array  # a foot touched the floor after passing (bool)
+    upright_steps: jax.Array  # int32, consecutive steps on the feet since landing
+    held: jax.Array  # HOLD_STEPS on the feet were reached after landing (bool)
+    max_height: jax.Array  # the trunk's highest point this episode (m)
+
+
+def guide_knots(obstacle_height: jax.Array) -> jax.Array:
+    """Knot heights of the guiding trajectory: flat at the running height while the
+    obstacle is low, rising to `JUMP_CLEARANCE` above its top when it is not."""
+    lift = jnp.maximum(0.0, obstacle_height + JUMP_CLEARANCE - RUN_HEIGHT)
+    return RUN_HEIGHT + lift * jnp.asarray(KNOTS_LIFT)
+
+
+def guide_height(obstacle_height: jax.Array, x: jax.Array) -> jax.Array:
+    """The guiding trajectory's trunk height at forward position x (m, world)."""
+    return GUIDE(guide_knots(obstacle_height), x - OBSTACLE_X)
+
+
+def place_obstacle(p: Params) -> tuple[jax.Array, jax.Array]:
+    """The obstacle's mocap pose: the tall box lowered so its top is at the height."""
+    pos = jnp.stack([OBSTACLE_X, 0.0, p.obstacle_height - OBSTACLE_HALF_SIZE[2]])
+    return pos[None, :], jnp.asarray([[1.0, 0.0, 0.0, 0.0]])
+
+
+# Reward terms: sign-free, named <quantity>[_<kernel>].
+def forward_velocity(robot: RobotState) -> jax.Array:
+    return jnp.minimum(robot.trunk_lin_vel[0], MAX_SPEED)
+
+
+def trajectory_deviation_l2(robot: RobotState, p: Params) -> jax.Array:
+    return jnp.square(robot.trunk_pos[2] - guide_height(p.obstacle_height, robot.trunk_pos[0]))
+
+
+def obstacle_contact(robot: RobotState) -> jax.Array:
+    return jnp.max(robot.contacts[: len(OBSTACLE_PAIRS)])
+
+
+def feet_on_floor(robot: RobotState) -> jax.Array:
+    return jnp.max(robot.contacts[len(OBSTACLE_PAIRS) :]) > 0.0
+
+
+def past_obstacle(robot: RobotState) -> jax.Array:
+    """The trunk's rear end is beyond the obstacle's far face."""
+    rear = robot.trunk_pos[0] - 0.125  # the trunk box's half length
+    return rear > OBSTACLE_X + OBSTACLE_HALF_SIZE[0]
+
+
+def reward(robot: RobotState, action: jax.Array, last_action: jax.Array, p: Params, m: Memory):
+    terms = {
+        "forward_velocity": forward_velocity(robot),
+        "joint_torque_l2": joint_torque_l2(robot),
+        "trajectory_deviation_l2": trajectory_deviation_l2(robot, p),
+        "obstacle_contact": obstacle_contact(robot),
+    }
+    return weighted_reward(terms, WEIGHTS, CONTROL_DT)
+
+
+def terminated(robot: RobotState, p: Params) -> jax.Array:
+    fallen = trunk_clearance(robot) < 0.0
+    tilted = -robot.gravity[2] < jnp.cos(MAX_TILT)
+    left_lane = jnp.abs(robot.trunk_pos[1]) > LANE_HALF_WIDTH
+    return fallen | tilted | left_lane
+
+
+def init_memory() -> Memory:
+    no = jnp.zeros((), bool)
+    return Memory(
+        touched=no,
+        passed=no,
+        landed=no,
+        upright_steps=jnp.zeros((), jnp.int32),
+        held=no,
+        max_height=jnp.zeros(()),
+    )
+
+
+def update_memory(m: Memory, robot: RobotState, p: Params) -> Memory:
+    passed = m.passed | past_obstacle(robot)
+    landed = m.landed | (passed & feet_on_floor(robot))
+    upright = jnp.where(landed & on_feet(robot), m.upright_steps + 1, 0)
+    return Memory(
+        touched=m.touched | (obstacle_contact(robot) > 0.0),
+        passed=passed,
+        landed=landed,
+        upright_steps=upright,
+        held=m.held | (upright >= HOLD_STEPS),
+        max_height=jnp.maximum(m.max_height, robot.trunk_pos[2]),
+    )
+
+
+def success(m: Memory, robot: RobotState, p: Params, terminated: jax.Array) -> jax.Array:
+    return (~terminated) & m.passed & ~m.touched & m.held
+
+
+def command(p: Params) -> jax.Array:
+    return jnp.atleast_1d(p.obstacle_height)
+
+
+def episode_stats(m: Memory) -> dict[str, jax.Array]:
+    return {
+        "cleared": (m.passed & ~m.touched).astype(jnp.float32),
+        "touched_obstacle": m.touched.astype(jnp.float32),
+        "max_trunk_height": m.max_height,
+    }
+
+
+def make(obstacle_height: float = 0.40) -> Task:
+    """The task with the obstacle's target height (m, at mu = 1)."""
+    top = 2 * OBSTACLE_HALF_SIZE[2]
+    if not 0.0 < obstacle_height <= top:
+        raise ValueError(f"obstacle_height must be in (0, {top:g}] m, got {obstacle_height}")
+
+    def params(mu: jax.Array) -> Params:
+        return Params(
+            obstacle_height=jnp.asarray(
+                curriculum.obstacle_height(mu, obstacle_height), jnp.float32
+            ),
+            termination_penalty=jnp.asarray(TERMINATION_PENALTY, jnp.float32),
+        )
+
+    return Task(
+        name="running_jump",
+        description=f"Run up and jump over an obstacle the curriculum raises to "
+        f"{obstacle_height:g} m.",
+        scene="scene_obstacle.xml",
+        episode_length=EPISODE_LENGTH,
+        curriculum=CurriculumSpec(
+            kind="environment-driven",
+            quantity="obstacle height",
+            unit="m",
+            threshold=THRESHOLD,
+            step=STEP,
+            value=lambda mu: curriculum.obstacle_height(mu, obstacle_height),
+        ),
+        params=params,
+        reward=reward,
+        terminated=terminated,
+        init_memory=init_memory,
+        update_memory=update_memory,
+        success=success,
+        command=command,
+        episode_stats=episode_stats,
+        contact_pairs=OBSTACLE_PAIRS + FOOT_FLOOR_PAIRS,
+        place_mocap=place_obstacle,
+    )
+
+
+TASK = make()

@@ -1,0 +1,249 @@
+"""Running jump on the CPU: the guiding spline, the obstacle following mu, reward-term
+signs on hand-built states, the success detector on synthetic trajectories, and the
+obstacle contacts the env reports against MuJoCo C's own contact list.
+"""
+
+import math
+
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+import pytest
+
+from mjx_skills.env import Env, EnvConfig
+from mjx_skills.robot import RobotState, rotate_inverse
+from mjx_skills.spline import ClampedSpline
+from mjx_skills.tasks import TASKS, get_task, running_jump, task_options
+
+DT = 0.01
+RJ = running_jump
+N_CONTACTS = len(RJ.OBSTACLE_PAIRS) + len(RJ.FOOT_FLOOR_PAIRS)
+
+
+def robot(x=0.0, y=0.0, z=0.28, vx=0.0, pitch=0.0, contacts=()) -> RobotState:
+    q = jnp.asarray([math.cos(pitch / 2), 0.0, math.sin(pitch / 2), 0.0], jnp.float32)
+    c = np.zeros(N_CONTACTS, np.float32)
+    c[list(contacts)] = 1.0
+    return RobotState(
+        trunk_pos=jnp.asarray([x, y, z], jnp.float32),
+        trunk_quat=q,
+        trunk_lin_vel=jnp.asarray([vx, 0.0, 0.0], jnp.float32),
+        trunk_lin_vel_local=jnp.asarray([vx, 0.0, 0.0], jnp.float32),
+        trunk_ang_vel=jnp.zeros(3),
+        gravity=rotate_inverse(q, jnp.asarray([0.0, 0.0, -1.0])),
+        joint_pos=jnp.zeros(12),
+        joint_vel=jnp.zeros(12),
+        joint_torque=jnp.zeros(12),
+        contacts=jnp.asarray(c),
+    )
+
+
+def parts(r, mu=1.0):
+    p = RJ.TASK.params(jnp.float32(mu))
+    _, terms = RJ.TASK.reward(r, jnp.zeros(12), jnp.zeros(12), p, RJ.TASK.init_memory())
+    return {k: float(v) for k, v in terms.items()}
+
+
+# --- spline and curriculum -------------------------------------------------------------
+
+
+def test_spline_passes_through_its_knots_and_joins_the_flat_with_zero_slope():
+    s = ClampedSpline.through([-1.0, -0.3, 0.0, 0.5, 1.2])
+    z = jnp.asarray([0.2, 0.5, 0.7, 0.4, 0.3])
+    np.testing.assert_allclose([float(s(z, x)) for x in s.x], z, atol=1e-6)
+    slope = jax.grad(lambda x: s(z, x))
+    assert abs(float(slope(-1.0 + 1e-3))) < 2e-3 and abs(float(slope(1.2 - 1e-3))) < 2e-3
+    assert float(s(z, -5.0)) == pytest.approx(0.2) and float(s(z, 5.0)) == pytest.approx(0.3)
+    flat = jnp.full(5, 0.28)  # equal knots: a flat line, no overshoot
+    np.testing.assert_allclose([float(s(flat, x)) for x in np.linspace(-2, 2, 9)], 0.28, atol=1e-6)
+
+
+def test_spline_rejects_unordered_knots():
+    with pytest.raises(ValueError, match="increasing"):
+        ClampedSpline.through([0.0, 0.0, 1.0])
+
+
+def test_guide_follows_the_obstacle_height():
+    centre = RJ.OBSTACLE_X
+    for h in (0.1, 0.25, 0.40, 0.55):
+        peak = float(RJ.guide_height(jnp.float32(h), jnp.float32(centre)))
+        assert peak == pytest.approx(h + RJ.JUMP_CLEARANCE, abs=1e-5)
+        assert float(RJ.guide_height(jnp.float32(h), jnp.float32(0.0))) == pytest.approx(0.28)
+    for h in (-0.05, 0.0, 0.03):  # too low to need a jump: the guide stays at running height
+        xs = jnp.linspace(0.0, 3.0, 31)
+        heights = jax.vmap(lambda x, h=h: RJ.guide_height(jnp.float32(h), x))(xs)
+        np.testing.assert_allclose(heights, RJ.RUN_HEIGHT, atol=1e-5)
+
+
+@pytest.mark.parametrize("mu, height", [(0.0, -0.05), (0.5, 0.175), (1.0, 0.40)])
+def test_obstacle_height_follows_mu(mu, height):
+    p = RJ.TASK.params(jnp.float32(mu))
+    assert float(p.obstacle_height) == pytest.approx(height, abs=1e-6)
+    assert float(RJ.TASK.curriculum.value(jnp.float32(mu))) == pytest.approx(height, abs=1e-6)
+    pos, quat = RJ.place_obstacle(p)
+    top = float(pos[0, 2]) + RJ.OBSTACLE_HALF_SIZE[2]
+    assert top == pytest.approx(height, abs=1e-6)
+    np.testing.assert_allclose(quat, [[1, 0, 0, 0]])
+    assert float(RJ.TASK.command(p)[0]) == pytest.approx(height, abs=1e-6)
+
+
+def test_target_height_is_an_option():
+    assert task_options("running_jump") == {"obstacle_height": 0.40}
+    task = get_task("running_jump", {"obstacle_height": 0.5})
+    assert float(task.params(jnp.float32(1.0)).obstacle_height) == pytest.approx(0.5)
+    assert "0.5 m" in task.description
+    with pytest.raises(ValueError, match="no option 'height'"):
+        get_task("running_jump", {"height": 0.5})
+    with pytest.raises(ValueError, match="obstacle_height must be in"):
+        get_task("running_jump", {"obstacle_height": -0.1})
+    with pytest.raises(ValueError, match="no option"):
+        get_task("backflip", {"obstacle_height": 0.5})
+
+
+def test_registered_with_its_curriculum():
+    s = TASKS["running_jump"].summary()
+    assert s["curriculum"] == "environment-driven: obstacle height -0.05 -> 0.4 m"
+    assert s["scene"] == "scene_obstacle.xml"
+    assert (s["threshold"], s["step"]) == (RJ.THRESHOLD, RJ.STEP)
+
+
+# --- reward terms ----------------------------------------------------------------------
+
+
+def test_running_forward_earns_and_backward_costs():
+    assert parts(robot(vx=2.0))["forward_velocity"] == pytest.approx(2.0 * DT)
+    assert parts(robot(vx=-1.0))["forward_velocity"] == pytest.approx(-1.0 * DT)
+    assert parts(robot(vx=9.0))["forward_velocity"] == pytest.approx(RJ.MAX_SPEED * DT)
+
+
+def test_deviation_from_the_guide_is_penalised_quadratically():
+    on = robot(x=RJ.OBSTACLE_X, z=0.40 + RJ.JUMP_CLEARANCE)
+    assert parts(on)["trajectory_deviation_l2"] == pytest.approx(0.0, abs=1e-9)
+    low = robot(x=RJ.OBSTACLE_X, z=0.40 + RJ.JUMP_CLEARANCE - 0.1)  # 10 cm under the guide
+    assert parts(low)["trajectory_deviation_l2"] == pytest.approx(-20.0 * 0.01 * DT, rel=1e-3)
+    # at mu = 0 there is no obstacle: running at running height costs nothing there
+    assert parts(robot(x=RJ.OBSTACLE_X, z=0.28), mu=0.0)["trajectory_deviation_l2"] == (
+        pytest.approx(0.0, abs=1e-9)
+    )
+
+
+def test_touching_the_obstacle_is_penalised_and_the_floor_is_not():
+    assert parts(robot())["obstacle_contact"] == 0.0
+    for k in range(len(RJ.OBSTACLE_PAIRS)):  # trunk, any foot, any calf
+        assert parts(robot(contacts=[k]))["obstacle_contact"] == pytest.approx(-10.0 * DT)
+    feet_down = range(len(RJ.OBSTACLE_PAIRS), N_CONTACTS)
+    assert parts(robot(contacts=feet_down))["obstacle_contact"] == 0.0
+
+
+def test_termination():
+    p = RJ.TASK.params(jnp.float32(1.0))
+    assert not bool(RJ.TASK.terminated(robot(), p))
+    assert bool(RJ.TASK.terminated(robot(z=0.05), p))  # trunk on the ground
+    assert bool(RJ.TASK.terminated(robot(pitch=1.2), p))  # tipped over
+    assert bool(RJ.TASK.terminated(robot(y=1.2), p))  # left the lane, around the obstacle
+    assert float(p.termination_penalty) == RJ.TERMINATION_PENALTY
+
+
+# --- success on synthetic trajectories ---------------------------------------------------
+
+FEET = tuple(range(len(RJ.OBSTACLE_PAIRS), N_CONTACTS))
+FAR = RJ.OBSTACLE_X + RJ.OBSTACLE_HALF_SIZE[0] + 0.125  # trunk centre with its rear past
+
+
+def play(states, terminated_at_end=False):
+    task, p = RJ.TASK, RJ.TASK.params(jnp.float32(1.0))
+    m = task.init_memory()
+    for r in states:
+        m = task.update_memory(m, r, p)
+    return bool(task.success(m, states[-1], p, jnp.asarray(terminated_at_end))), m
+
+
+def jump(contact_at=None, land_pitch=0.0, after=120):
+    """Run up, fly over the obstacle along the guide, land and run on."""
+    states = []
+    for i, x in enumerate(np.linspace(0.0, FAR + 0.3, 80)):
+        z = float(RJ.guide_height(jnp.float32(0.40), jnp.float32(x)))
+        on_ground = x < RJ.OBSTACLE_X - 0.9 or x > RJ.OBSTACLE_X + 0.9
+        c = list(FEET if on_ground else ())
+        if contact_at == i:
+            c.append(3)  # a rear foot clips the obstacle
+        states.append(robot(x=float(x), z=z, vx=2.5, contacts=c))
+    x = FAR + 0.3
+    for _ in range(after):
+        x += 0.025
+        states.append(robot(x=x, z=0.28, vx=2.5, pitch=land_pitch, contacts=FEET))
+    return states
+
+
+def test_a_clean_jump_counts():
+    ok, m = play(jump())
+    assert ok and bool(m.passed) and bool(m.landed) and not bool(m.touched)
+
+
+def test_touching_the_obstacle_is_not_a_clearance():
+    ok, m = play(jump(contact_at=45))
+    assert not ok and bool(m.passed) and bool(m.touched)
+
+
+def test_landing_needs_a_second_on_the_feet():
+    assert not play(jump(after=90))[0]  # 0.9 s after landing
+    assert not play(jump(land_pitch=0.6))[0]  # landed nose-down, never upright
+    assert not play(jump(), terminated_at_end=True)[0]
+
+
+def test_stopping_before_the_obstacle_does_not_count():
+    states = [robot(x=1.2, z=0.28, contacts=FEET) for _ in range(300)]
+    ok, m = play(states)
+    assert not ok and not bool(m.passed)
+
+
+# --- the env: obstacle placement and contacts, against MuJoCo C ------------------------
+
+
+@pytest.fixture(scope="module")
+def env():
+    return Env(RJ.TASK, EnvConfig(init_joint_noise=0.0, init_vel_noise=0.0))
+
+
+@pytest.fixture(scope="module")
+def step(env):
+    return jax.jit(env.step)
+
+
+def _c_contact_pairs(env, qpos, mocap_pos, ctrl) -> set[str]:
+    """Names of the task's pairs that MuJoCo C finds touching in one control step's
+    substeps from this pose at rest (what the env ORs over its substeps)."""
+    m = env.mj_model
+    d = mujoco.MjData(m)
+    d.qpos[:], d.mocap_pos[:], d.ctrl[:] = qpos, mocap_pos, ctrl
+    geoms = set()
+    for _ in range(env.config.substeps):
+        mujoco.mj_step(m, d)  # d.contact: the collision at the start of this step
+        geoms |= {
+            frozenset((int(c.geom1), int(c.geom2))) for c in d.contact[: d.ncon] if c.dist < 0
+        }
+    pair = lambda n: frozenset((int(m.pair(n).geom1[0]), int(m.pair(n).geom2[0])))  # noqa: E731
+    return {name for name in env.task.contact_pairs if pair(name) in geoms}
+
+
+@pytest.mark.parametrize("mu, x", [(1.0, 1.40), (0.0, 1.40), (1.0, 0.0)])
+def test_env_reports_the_contacts_mujoco_c_finds(env, step, mu, x):
+    state = jax.jit(env.reset)(jax.random.PRNGKey(0), jnp.float32(mu))
+    top = float(state.physics.mocap_pos[0, 2]) + RJ.OBSTACLE_HALF_SIZE[2]
+    assert top == pytest.approx(float(RJ.TASK.curriculum.value(mu)), abs=1e-6)
+    qpos = state.physics.qpos.at[0].set(x)  # at x = 1.40 the front of the robot is in the box
+    state = state.replace(physics=state.physics.replace(qpos=qpos))
+    ctrl = jnp.asarray(env.index.home_ctrl)  # zero action from rest: the home targets
+    _, _, contacts = jax.jit(env.physics_step)(state.physics, ctrl)
+    got = {n for n, c in zip(env.task.contact_pairs, np.asarray(contacts), strict=True) if c}
+    mocap = np.asarray(state.physics.mocap_pos)
+    assert got == _c_contact_pairs(env, np.asarray(qpos), mocap, np.asarray(ctrl))
+    _, out = step(state, jnp.zeros(12), jnp.float32(mu))
+    on_obstacle = {n for n in got if n.endswith("_obstacle")}
+    if mu == 1.0 and x > 1.0:
+        assert {"trunk_obstacle", "FR_foot_obstacle", "FL_foot_obstacle"} <= on_obstacle
+        assert float(out.terms["obstacle_contact"]) == pytest.approx(-10.0 * DT)
+    else:
+        assert on_obstacle == set() and set(RJ.FOOT_FLOOR_PAIRS) <= got
+        assert float(out.terms["obstacle_contact"]) == 0.0
