@@ -13,6 +13,11 @@ NaN reaches the optimizer. Finished envs are reset in place (auto-reset); an epi
 played at the mu it started with, and reports it, so the curriculum can tell which
 episodes ran at the current difficulty.
 
+What a task may add to the world: mocap bodies placed from its parameters at each reset
+(obstacles, platforms, walls: per-env data, no model rebuild), the contact pairs it reads
+(`RobotState.contacts`, ORed over the substeps), and an assistive wrench on the trunk
+computed from the last control step's contacts (the wall backflip's help).
+
 The env state keeps only the physics state that `mjx.step` needs (qpos, qvel, warm
 start, mocap poses), not a whole `mjx.Data`: a small scan carry and a small checkpoint,
 and everything else is recomputed by the next step's forward pass anyway.
@@ -37,7 +42,7 @@ from flax import struct
 with contextlib.redirect_stdout(io.StringIO()):
     from mujoco import mjx
 
-from mjx_skills.robot import GO1, RobotIndex, RobotSpec, RobotState, robot_state
+from mjx_skills.robot import RobotIndex, RobotSpec, RobotState, robot_state
 from mjx_skills.task import CONTROL_DT, Memory, Params, Task
 
 OBS_VARIANTS = ("full", "reduced")
@@ -99,12 +104,19 @@ def filter_step(
 # --- observation -----------------------------------------------------------------------
 
 
-def observation_layout(variant: str, command_size: int) -> list[tuple[str, int]]:
-    """Named slices of the observation vector, in order."""
-    parts = [("gravity", 3), ("joint_pos", 12), ("joint_vel", 12)]
+PLANE = np.array([0, 2])  # the x and z components: what a planar robot observes of a vector
+
+
+def observation_layout(
+    variant: str, command_size: int, planar: bool = False, joints: int = 12
+) -> list[tuple[str, int]]:
+    """Named slices of the observation vector, in order. A planar robot observes vectors
+    in its plane (x, z), its pitch rate, and the joints it commands."""
+    v, w = (2, 1) if planar else (3, 3)
+    parts = [("gravity", v), ("joint_pos", joints), ("joint_vel", joints)]
     if variant == "full":
-        parts.append(("trunk_pos", 3))
-    parts += [("trunk_lin_vel", 3), ("trunk_ang_vel", 3), ("last_action", 12)]
+        parts.append(("trunk_pos", v))
+    parts += [("trunk_lin_vel", v), ("trunk_ang_vel", w), ("last_action", joints)]
     if command_size:
         parts.append(("command", command_size))
     return parts
@@ -116,11 +128,17 @@ def observe(
     last_action: jax.Array,
     command: jax.Array,
     variant: str,
+    planar: bool = False,
+    commanded: np.ndarray | None = None,
 ) -> jax.Array:
-    parts = [robot.gravity, robot.joint_pos - home_joints, robot.joint_vel]
+    """The observation (see `observation_layout`); `commanded`: the joints observed."""
+    vec = (lambda x: x[PLANE]) if planar else (lambda x: x)  # noqa: E731
+    joints = slice(None) if commanded is None else commanded
+    parts = [vec(robot.gravity), (robot.joint_pos - home_joints)[joints], robot.joint_vel[joints]]
     if variant == "full":
-        parts.append(robot.trunk_pos)
-    parts += [robot.trunk_lin_vel_local, robot.trunk_ang_vel, last_action, command]
+        parts.append(vec(robot.trunk_pos))
+    ang = robot.trunk_ang_vel[1:2] if planar else robot.trunk_ang_vel
+    parts += [vec(robot.trunk_lin_vel_local), ang, last_action, command]
     return jnp.concatenate(parts)
 
 
@@ -143,8 +161,9 @@ class EnvState:
     physics: PhysicsState
     obs: jax.Array
     filter: jax.Array  # [2, 12] low-pass filter state
-    last_action: jax.Array  # [12]
+    last_action: jax.Array  # [action_size] (12, or 6 for a mirrored robot)
     mu: jax.Array  # the curriculum value this episode started with
+    contacts: jax.Array  # [len(task.contact_pairs)] touched in the last control step
     memory: Memory  # the task's per-episode memory
     steps: jax.Array  # int32 control steps into the episode
     episode_return: jax.Array
@@ -206,7 +225,7 @@ def touching(data: mjx.Data, pair_geoms: np.ndarray) -> jax.Array:
 class Env:
     """A quadruped env for one task. Static after construction; `reset`/`step` are pure."""
 
-    def __init__(self, task: Task, config: EnvConfig = EnvConfig(), robot: RobotSpec = GO1):
+    def __init__(self, task: Task, config: EnvConfig = EnvConfig(), robot: RobotSpec | None = None):
         config.validate()
         self.task, self.config = task, config
         self.mj_model = load_model(task.scene)
@@ -215,18 +234,20 @@ class Env:
                 f"timestep {self.mj_model.opt.timestep} x {config.substeps} substeps is not "
                 f"the {CONTROL_DT} s control period"
             )
-        self.index = RobotIndex.resolve(self.mj_model, robot)
+        self.index = RobotIndex.resolve(self.mj_model, robot or task.robot)
         self._pair_geoms = contact_pair_geoms(self.mj_model, task.contact_pairs)
         self.model = mjx.put_model(self.mj_model, impl=config.impl)
         self._data_template = mjx.make_data(self.model)
         self._b, self._a = butterworth2(config.filter_cutoff_hz, 1.0 / CONTROL_DT)
         self.command_size = int(np.size(task.command(task.params(jnp.zeros(())))))
-        self.action_size = len(self.index.qpos_joints)
+        self.action_size = self.index.command.shape[1]
         self.observation_size = sum(n for _, n in self.layout)
 
     @functools.cached_property
     def layout(self) -> list[tuple[str, int]]:
-        return observation_layout(self.config.obs, self.command_size)
+        return observation_layout(
+            self.config.obs, self.command_size, self.index.planar, self.action_size
+        )
 
     @property
     def dt(self) -> float:
@@ -239,13 +260,21 @@ class Env:
 
     def _observe(self, robot: RobotState, last_action: jax.Array, params: Params) -> jax.Array:
         return observe(
-            robot, self._home_joints(), last_action, self.task.command(params), self.config.obs
+            robot,
+            self._home_joints(),
+            last_action,
+            self.task.command(params),
+            self.config.obs,
+            self.index.planar,
+            self.index.commanded,
         )
 
     def joint_targets(self, action: jax.Array) -> jax.Array:
-        """Action in [-1, 1] -> joint position targets, within the joint ranges."""
+        """Action in [-1, 1] -> joint position targets, within the joint ranges (for a
+        mirrored robot the action drives the right legs and the left ones copy them)."""
         action = jnp.clip(action, -1.0, 1.0)
-        target = self._home_joints() + self.config.action_scale * action
+        offset = jnp.asarray(self.index.command) @ action
+        target = self._home_joints() + self.config.action_scale * offset
         return jnp.clip(target, self.index.joint_low, self.index.joint_high)
 
     # -- API
@@ -259,11 +288,15 @@ class Env:
         key, kq, kv = jax.random.split(key, 3)
         c, idx = self.config, self.index
         qpos = jnp.asarray(idx.home_qpos)
-        noise = jax.random.uniform(kq, (self.action_size,), minval=-1.0, maxval=1.0)
+        command = jnp.asarray(idx.command)  # noise too is mirrored on a mirrored robot
+        noise = command @ jax.random.uniform(kq, (self.action_size,), minval=-1.0, maxval=1.0)
         qpos = qpos.at[idx.qpos_joints].add(c.init_joint_noise * noise)
-        qvel = c.init_vel_noise * jax.random.uniform(
-            kv, (self.mj_model.nv,), minval=-1.0, maxval=1.0
-        )
+        nroot = self.mj_model.nv - len(idx.qvel_joints)
+        kr, kj = jax.random.split(kv)
+        qvel = jnp.zeros(self.mj_model.nv)
+        qvel = qvel.at[:nroot].set(jax.random.uniform(kr, (nroot,), minval=-1.0, maxval=1.0))
+        joint_vel = command @ jax.random.uniform(kj, (self.action_size,), minval=-1.0, maxval=1.0)
+        qvel = c.init_vel_noise * qvel.at[idx.qvel_joints].set(joint_vel)
         mocap_pos, mocap_quat = self._data_template.mocap_pos, self._data_template.mocap_quat
         if self.task.place_mocap is not None:
             mocap_pos, mocap_quat = self.task.place_mocap(params)
@@ -284,6 +317,7 @@ class Env:
             filter=filter_rest_state(self._b, self._a, qpos[idx.qpos_joints]),
             last_action=last_action,
             mu=jnp.asarray(mu, jnp.float32),
+            contacts=robot.contacts,
             memory=self.task.init_memory(),
             steps=jnp.zeros((), jnp.int32),
             episode_return=jnp.zeros(()),
@@ -291,13 +325,17 @@ class Env:
         )
 
     def physics_step(
-        self, physics: PhysicsState, ctrl: jax.Array
+        self, physics: PhysicsState, ctrl: jax.Array, wrench: jax.Array | None = None
     ) -> tuple[PhysicsState, jax.Array, jax.Array]:
-        """`substeps` MJX steps at fixed ctrl. Returns the new state, the actuator forces
-        and which of the task's contact pairs touched in any substep (1.0 / 0.0)."""
+        """`substeps` MJX steps at fixed ctrl (and a fixed world-frame `wrench` [6] on the
+        trunk, if given). Returns the new state, the actuator forces and which of the
+        task's contact pairs touched in any substep (1.0 / 0.0)."""
         data = self._data_template.replace(
             qpos=physics.qpos, qvel=physics.qvel, qacc_warmstart=physics.qacc_warmstart, ctrl=ctrl
         )
+        if wrench is not None:
+            xfrc = data.xfrc_applied.at[self.index.trunk_body].set(wrench)
+            data = data.replace(xfrc_applied=xfrc)
         if physics.mocap_pos is not None:
             data = data.replace(mocap_pos=physics.mocap_pos, mocap_quat=physics.mocap_quat)
         pairs = self._pair_geoms
@@ -323,7 +361,9 @@ class Env:
         task, idx = self.task, self.index
         action = jnp.clip(action, -1.0, 1.0)
         filt, ctrl = filter_step(self._b, self._a, state.filter, self.joint_targets(action))
-        physics, torque, contacts = self.physics_step(state.physics, ctrl)
+        p = task.params(state.mu)
+        wrench = None if task.assist is None else task.assist(p, state.contacts)
+        physics, torque, contacts = self.physics_step(state.physics, ctrl, wrench)
 
         diverged = ~(
             jnp.all(jnp.isfinite(physics.qpos))
@@ -340,7 +380,6 @@ class Env:
             jnp.where(diverged, 0.0, contacts),
         )
 
-        p = task.params(state.mu)
         reward, terms = task.reward(robot, action, state.last_action, p, state.memory)
         terminated = task.terminated(robot, p) & ~diverged
         reward = jnp.where(diverged, 0.0, reward - terminated * p.termination_penalty)
@@ -358,6 +397,7 @@ class Env:
             filter=filt,
             last_action=action,
             mu=state.mu,
+            contacts=robot.contacts,
             memory=memory,
             steps=steps,
             episode_return=episode_return,

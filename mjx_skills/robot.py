@@ -2,6 +2,10 @@
 
 Bring your own quadruped by writing another `RobotSpec`: the env resolves every index
 from the names here when it is built, so nothing else in the code knows the Go1.
+
+Two kinds of root: a free joint (the 3-D robot), or three planar joints (slide x, slide
+z, hinge about y: the 2-D robot of the double jump). A spec may also mirror the left legs
+onto the right ones: the policy then commands (and observes) the right legs only.
 """
 
 from __future__ import annotations
@@ -22,15 +26,29 @@ JOINTS_PER_LEG = ("abduction", "hip", "knee")
 class RobotSpec:
     """Names that tie the env to one robot model."""
 
-    root_joint: str = "root"
+    root_joints: tuple[str, ...] = ("root",)  # one free joint, or planar (x, z, pitch)
     trunk_body: str = "trunk"
     trunk_geom: str = "trunk"
     joints: tuple[str, ...] = tuple(f"{leg}_{j}" for leg in LEGS for j in JOINTS_PER_LEG)
     feet: tuple[str, ...] = tuple(f"{leg}_foot" for leg in LEGS)
     home_key: str = "home"
+    mirror_left: bool = False  # left legs copy the right ones (abduction sign flipped)
 
 
 GO1 = RobotSpec()
+GO1_PLANAR = RobotSpec(root_joints=("root_x", "root_z", "root_pitch"), mirror_left=True)
+PLANAR_AXES = ((1, 0, 0), (0, 0, 1), (0, 1, 0))  # slide x, slide z, hinge about y
+
+
+def mirror_matrix(joints: tuple[str, ...]) -> np.ndarray:
+    """[12, 6]: joint offsets from the right legs' commands; a left leg takes its right
+    twin's, with the abduction negated (mirrored in the sagittal plane)."""
+    right = [j for j in joints if j[1] == "R"]  # FR_*, RR_*
+    m = np.zeros((len(joints), len(right)), np.float32)
+    for row, name in enumerate(joints):
+        twin = name[0] + "R" + name[2:]
+        m[row, right.index(twin)] = -1.0 if name[1] == "L" and "abduction" in name else 1.0
+    return m
 
 
 @dataclasses.dataclass(frozen=True)
@@ -44,6 +62,10 @@ class RobotIndex:
     joint_low: np.ndarray  # [12] joint range
     joint_high: np.ndarray
     torque_limit: np.ndarray  # [12] actuator force limits
+    planar: bool  # three planar root joints instead of a free joint
+    command: np.ndarray  # [12, n_action]: joint-target offsets from an action
+    commanded: np.ndarray  # [n_action] which of the 12 joints the policy commands
+    trunk_body: int
     trunk_geom: int
     feet: np.ndarray  # foot geom ids
 
@@ -55,9 +77,24 @@ class RobotIndex:
                 raise ValueError(f"model has no joint named {name!r}")
             return i
 
-        root = jid(spec.root_joint)
-        if model.jnt_type[root] != mujoco.mjtJoint.mjJNT_FREE or model.jnt_qposadr[root] != 0:
-            raise ValueError(f"{spec.root_joint!r} must be the model's first joint, a free joint")
+        roots = [jid(n) for n in spec.root_joints]
+        planar = len(roots) == 3
+        if len(roots) == 1:
+            if model.jnt_type[roots[0]] != mujoco.mjtJoint.mjJNT_FREE or roots[0] != 0:
+                raise ValueError(f"{spec.root_joints[0]!r} must be the first joint, a free one")
+        else:
+            kinds = [
+                mujoco.mjtJoint.mjJNT_SLIDE,
+                mujoco.mjtJoint.mjJNT_SLIDE,
+                mujoco.mjtJoint.mjJNT_HINGE,
+            ]
+            ok = len(roots) == 3 and roots == [0, 1, 2]
+            ok = ok and all(model.jnt_type[j] == k for j, k in zip(roots, kinds, strict=True))
+            ok = ok and np.allclose(model.jnt_axis[roots], PLANAR_AXES)
+            if not ok:
+                raise ValueError(
+                    "planar root joints must be the first three: slide x, slide z, hinge y"
+                )
         joints = [jid(n) for n in spec.joints]
         acts = [model.actuator(n).trnid[0] for n in spec.joints]
         if acts != joints:
@@ -65,6 +102,7 @@ class RobotIndex:
                 "actuators must be named like the joints they drive, in the same order"
             )
         key = model.keyframe(spec.home_key)
+        command = mirror_matrix(spec.joints) if spec.mirror_left else np.eye(len(joints))
         geom = lambda n: mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, n)  # noqa: E731
         return cls(
             qpos_joints=model.jnt_qposadr[joints].astype(np.int32),
@@ -74,6 +112,10 @@ class RobotIndex:
             joint_low=model.jnt_range[joints, 0].astype(np.float32),
             joint_high=model.jnt_range[joints, 1].astype(np.float32),
             torque_limit=model.actuator_forcerange[:, 1].astype(np.float32),
+            planar=planar,
+            command=command.astype(np.float32),
+            commanded=np.argmax(command, axis=0).astype(np.int32),  # each column's own joint
+            trunk_body=mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, spec.trunk_body),
             trunk_geom=geom(spec.trunk_geom),
             feet=np.array([geom(n) for n in spec.feet], np.int32),
         )
@@ -115,15 +157,27 @@ def robot_state(
     torque: jax.Array,
     contacts: jax.Array | None = None,
 ) -> RobotState:
-    """Build the task-facing robot state of one env from its generalised coordinates."""
-    quat = qpos[3:7] / jnp.linalg.norm(qpos[3:7])
-    lin_vel = qvel[0:3]  # a free joint's linear velocity is in the world frame...
+    """Build the task-facing robot state of one env from its generalised coordinates.
+
+    A planar robot's state is the 3-D one with y, roll and yaw at zero, so tasks need not
+    know which robot they drive."""
+    if index.planar:
+        zero, pitch = jnp.zeros(()), qpos[2]
+        trunk_pos = jnp.stack([qpos[0], zero, qpos[1]])
+        quat = jnp.stack([jnp.cos(pitch / 2), zero, jnp.sin(pitch / 2), zero])
+        lin_vel = jnp.stack([qvel[0], zero, qvel[1]])
+        ang_vel = jnp.stack([zero, qvel[2], zero])  # about y: world and trunk frame agree
+    else:
+        trunk_pos = qpos[0:3]
+        quat = qpos[3:7] / jnp.linalg.norm(qpos[3:7])
+        lin_vel = qvel[0:3]  # a free joint's linear velocity is in the world frame...
+        ang_vel = qvel[3:6]  # ...and its angular velocity in the body frame.
     return RobotState(
-        trunk_pos=qpos[0:3],
+        trunk_pos=trunk_pos,
         trunk_quat=quat,
         trunk_lin_vel=lin_vel,
         trunk_lin_vel_local=rotate_inverse(quat, lin_vel),
-        trunk_ang_vel=qvel[3:6],  # ...and its angular velocity in the body frame.
+        trunk_ang_vel=ang_vel,
         gravity=rotate_inverse(quat, jnp.array([0.0, 0.0, -1.0])),
         joint_pos=qpos[index.qpos_joints],
         joint_vel=qvel[index.qvel_joints],

@@ -16,7 +16,7 @@ from typing import Any
 import jax
 import jax.numpy as jnp
 
-from mjx_skills.robot import RobotState
+from mjx_skills.robot import GO1, RobotSpec, RobotState
 
 CONTROL_DT = 0.01  # s: the policy runs at 100 Hz
 
@@ -34,6 +34,8 @@ class CurriculumSpec:
     threshold: float  # R_bar: mean episodic return that earns an advance
     step: float  # how much mu grows per advance
     value: Callable[[jax.Array], jax.Array]  # mu -> the quantity, in `unit`
+    # other quantities mu sets, logged beside it: {"name_unit": mu -> value}
+    also: Mapping[str, Callable[[jax.Array], jax.Array]] = dataclasses.field(default_factory=dict)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -59,6 +61,10 @@ class Task:
     # params -> (mocap_pos [nmocap, 3], mocap_quat [nmocap, 4]): where the scene's mocap
     # bodies (obstacles, platforms, walls) stand in an episode; None keeps the MJCF poses
     place_mocap: Callable[[Params], tuple[jax.Array, jax.Array]] | None = None
+    # (params, contacts of the last control step) -> world-frame wrench [6] (force, torque)
+    # applied to the trunk during this control step (e.g. a wall's assistive push)
+    assist: Callable[[Params, jax.Array], jax.Array] | None = None
+    robot: RobotSpec = GO1  # GO1_PLANAR for the 2-D tasks (its scene includes go1_planar.xml)
 
     def summary(self) -> dict:
         c = self.curriculum

@@ -252,6 +252,7 @@ def train(
                     "mu": mu,
                     "curriculum_value": float(spec.value(mu)),
                     spec.quantity.replace(" ", "_"): float(spec.value(mu)),  # e.g. target_speed
+                    **{k: float(f(mu)) for k, f in spec.also.items()},  # e.g. assist_force_N
                     **metrics_row(metrics),
                 }
                 if it == start + 1:

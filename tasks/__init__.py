@@ -7,9 +7,16 @@ import inspect
 from collections.abc import Mapping
 
 from mjx_skills.task import Task
-from mjx_skills.tasks import backflip, barrel_roll, locomotion, running_jump
+from mjx_skills.tasks import (
+    backflip,
+    barrel_roll,
+    double_jump,
+    locomotion,
+    running_jump,
+    wall_backflip,
+)
 
-_MODULES = (locomotion, backflip, barrel_roll, running_jump)
+_MODULES = (locomotion, backflip, barrel_roll, running_jump, double_jump, wall_backflip)
 TASKS: dict[str, Task] = {m.TASK.name: m.TASK for m in _MODULES}
 _MAKERS = {m.TASK.name: getattr(m, "make", None) for m in _MODULES}
 

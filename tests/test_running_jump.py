@@ -3,16 +3,14 @@ signs on hand-built states, the success detector on synthetic trajectories, and 
 obstacle contacts the env reports against MuJoCo C's own contact list.
 """
 
-import math
-
 import jax
 import jax.numpy as jnp
-import mujoco
 import numpy as np
 import pytest
+from helpers import c_touching_pairs, env_touching_pairs, hand_robot
 
 from mjx_skills.env import Env, EnvConfig
-from mjx_skills.robot import RobotState, rotate_inverse
+from mjx_skills.robot import RobotState
 from mjx_skills.spline import ClampedSpline
 from mjx_skills.tasks import TASKS, get_task, running_jump, task_options
 
@@ -21,22 +19,8 @@ RJ = running_jump
 N_CONTACTS = len(RJ.OBSTACLE_PAIRS) + len(RJ.FOOT_FLOOR_PAIRS)
 
 
-def robot(x=0.0, y=0.0, z=0.28, vx=0.0, pitch=0.0, contacts=()) -> RobotState:
-    q = jnp.asarray([math.cos(pitch / 2), 0.0, math.sin(pitch / 2), 0.0], jnp.float32)
-    c = np.zeros(N_CONTACTS, np.float32)
-    c[list(contacts)] = 1.0
-    return RobotState(
-        trunk_pos=jnp.asarray([x, y, z], jnp.float32),
-        trunk_quat=q,
-        trunk_lin_vel=jnp.asarray([vx, 0.0, 0.0], jnp.float32),
-        trunk_lin_vel_local=jnp.asarray([vx, 0.0, 0.0], jnp.float32),
-        trunk_ang_vel=jnp.zeros(3),
-        gravity=rotate_inverse(q, jnp.asarray([0.0, 0.0, -1.0])),
-        joint_pos=jnp.zeros(12),
-        joint_vel=jnp.zeros(12),
-        joint_torque=jnp.zeros(12),
-        contacts=jnp.asarray(c),
-    )
+def robot(**kw) -> RobotState:
+    return hand_robot(n_contacts=N_CONTACTS, **kw)
 
 
 def parts(r, mu=1.0):
@@ -211,22 +195,6 @@ def step(env):
     return jax.jit(env.step)
 
 
-def _c_contact_pairs(env, qpos, mocap_pos, ctrl) -> set[str]:
-    """Names of the task's pairs that MuJoCo C finds touching in one control step's
-    substeps from this pose at rest (what the env ORs over its substeps)."""
-    m = env.mj_model
-    d = mujoco.MjData(m)
-    d.qpos[:], d.mocap_pos[:], d.ctrl[:] = qpos, mocap_pos, ctrl
-    geoms = set()
-    for _ in range(env.config.substeps):
-        mujoco.mj_step(m, d)  # d.contact: the collision at the start of this step
-        geoms |= {
-            frozenset((int(c.geom1), int(c.geom2))) for c in d.contact[: d.ncon] if c.dist < 0
-        }
-    pair = lambda n: frozenset((int(m.pair(n).geom1[0]), int(m.pair(n).geom2[0])))  # noqa: E731
-    return {name for name in env.task.contact_pairs if pair(name) in geoms}
-
-
 @pytest.mark.parametrize("mu, x", [(1.0, 1.40), (0.0, 1.40), (1.0, 0.0)])
 def test_env_reports_the_contacts_mujoco_c_finds(env, step, mu, x):
     state = jax.jit(env.reset)(jax.random.PRNGKey(0), jnp.float32(mu))
@@ -235,10 +203,9 @@ def test_env_reports_the_contacts_mujoco_c_finds(env, step, mu, x):
     qpos = state.physics.qpos.at[0].set(x)  # at x = 1.40 the front of the robot is in the box
     state = state.replace(physics=state.physics.replace(qpos=qpos))
     ctrl = jnp.asarray(env.index.home_ctrl)  # zero action from rest: the home targets
-    _, _, contacts = jax.jit(env.physics_step)(state.physics, ctrl)
-    got = {n for n, c in zip(env.task.contact_pairs, np.asarray(contacts), strict=True) if c}
-    mocap = np.asarray(state.physics.mocap_pos)
-    assert got == _c_contact_pairs(env, np.asarray(qpos), mocap, np.asarray(ctrl))
+    got = env_touching_pairs(env, state.physics, ctrl)
+    p = state.physics
+    assert got == c_touching_pairs(env, qpos, ctrl, p.mocap_pos, p.mocap_quat)
     _, out = step(state, jnp.zeros(12), jnp.float32(mu))
     on_obstacle = {n for n in got if n.endswith("_obstacle")}
     if mu == 1.0 and x > 1.0:

@@ -1,0 +1,204 @@
+"""Wall backflip: run at a wall, push off it with the feet into a backward flip, land on
+the feet. An assistive force from the wall helps while the feet touch it; the curriculum
+(curricula/wall_backflip.py) stands the wall up from 45 deg to vertical, then fades the
+help out, so at mu = 1 the flip is the robot's own.
+
+The wall is a mocap slab (assets/scene_wall.xml) placed from mu at each reset. Reward
+terms, sign-free with signed weights below:
+- `run_at_wall`: forward speed (capped) until the first foot touches the wall;
+- `pitch_rate`: backward pitch rate after the wall contact, until a full turn is done;
+- `landing_upright`: 1 per step on the feet after the full turn;
+- `joint_torque_l2`;
+- early termination (the trunk hits the ground, the robot leaves the lane), fixed penalty.
+The assistive force is a wrench on the trunk (lift and a backward pitching torque),
+applied in a control step when a foot touched the wall in the one before.
+Success: the feet touch the wall, the trunk turns a full 2 pi backwards, the robot lands
+on its feet and stays on them 0.5 s, with zero assistive force (only at mu = 1).
+"""
+
+from __future__ import annotations
+
+import math
+
+import jax
+import jax.numpy as jnp
+from flax import struct
+
+from mjx_skills.curricula import wall_backflip as curriculum
+from mjx_skills.posture import on_feet, trunk_clearance
+from mjx_skills.rewards import joint_torque_l2
+from mjx_skills.robot import RobotState
+from mjx_skills.task import CONTROL_DT, CurriculumSpec, Task, weighted_reward
+
+EPISODE_LENGTH = 250  # 2.5 s: the run-up, the flip and 0.5 s on the feet
+WALL_BASE_X = 1.5  # m: where the wall's face meets the floor
+WALL_HALF_SIZE = (0.05, 2.0, 1.0)  # the slab of scene_wall.xml: thickness, width, length
+FULL_TURN = 2.0 * math.pi
+MAX_SPEED = 3.0  # m/s: running faster at the wall earns no more
+MAX_PITCH_RATE = 15.0  # rad/s: pitch rate beyond this earns no more
+LANE_HALF_WIDTH = 1.0  # m
+HOLD_STEPS = 50  # 0.5 s on the feet after the turn
+TERMINATION_PENALTY = 2.0
+ASSIST_LIFT = 60.0  # N upwards at full help (about half the robot's weight)
+ASSIST_PITCH_TORQUE = 20.0  # N m backwards at full help
+
+WALL_PAIRS = tuple(
+    f"{g}_wall"
+    for g in (
+        "trunk",
+        *(f"{leg}_{part}" for part in ("foot", "calf") for leg in "FR FL RR RL".split()),
+    )
+)
+FEET_ON_WALL = slice(1, 5)  # the foot pairs within WALL_PAIRS
+
+WEIGHTS = {
+    "run_at_wall": 1.0,
+    "pitch_rate": 1.0,
+    "landing_upright": 2.0,
+    "joint_torque_l2": -2e-4,
+}
+# R_bar: a run-up at ~2.5 m/s earns ~1.5 before the wall (0.6 s), a full turn ~6.3 of pitch
+# rate, and each second on the feet after it 2.0; a flip landed with 0.5 s to spare is ~9.
+# 7.0 asks for full turns that mostly land before the wall steepens or the help fades; a
+# step of 0.02 changes the wall by 1.8 deg (first half) or the help by 4 % (second half).
+THRESHOLD = 7.0
+STEP = 0.02
+
+
+@struct.dataclass
+class Params:
+    wall_angle: jax.Array  # rad from the floor
+    assist: jax.Array  # share of the full assistive force, in [0, 1]
+    termination_penalty: jax.Array
+
+
+@struct.dataclass
+class Memory:
+    touched_wall: jax.Array  # a foot has touched the wall (bool)
+    rotation: jax.Array  # backward pitch accumulated since then (rad)
+    max_rotation: jax.Array
+    upright_steps: jax.Array  # int32, consecutive steps on the feet after the full turn
+    held: jax.Array  # HOLD_STEPS reached (bool)
+
+
+def params(mu: jax.Array) -> Params:
+    return Params(
+        wall_angle=jnp.deg2rad(curriculum.wall_angle(mu)).astype(jnp.float32),
+        assist=jnp.asarray(curriculum.assist_scale(mu), jnp.float32),
+        termination_penalty=jnp.asarray(TERMINATION_PENALTY, jnp.float32),
+    )
+
+
+def place_wall(p: Params) -> tuple[jax.Array, jax.Array]:
+    """The slab tilted back by (90 deg - angle) about the lateral axis, its robot-facing
+    face meeting the floor at WALL_BASE_X."""
+    tilt = 0.5 * math.pi - p.wall_angle
+    along = jnp.stack([jnp.sin(tilt), 0.0, jnp.cos(tilt)])  # the slab's long axis
+    normal = jnp.stack([jnp.cos(tilt), 0.0, -jnp.sin(tilt)])  # its thickness axis
+    base = jnp.asarray([WALL_BASE_X, 0.0, 0.0])
+    centre = base + WALL_HALF_SIZE[2] * along + WALL_HALF_SIZE[0] * normal
+    quat = jnp.stack([jnp.cos(tilt / 2), 0.0, jnp.sin(tilt / 2), 0.0])
+    return centre[None, :], quat[None, :]
+
+
+def feet_on_wall(contacts: jax.Array) -> jax.Array:
+    return jnp.max(contacts[FEET_ON_WALL]) > 0.0
+
+
+def assist(p: Params, contacts: jax.Array) -> jax.Array:
+    """World-frame wrench (force, torque) on the trunk: help while the feet are on the
+    wall, scaled by the curriculum."""
+    full = jnp.asarray([0.0, 0.0, ASSIST_LIFT, 0.0, -ASSIST_PITCH_TORQUE, 0.0])
+    return jnp.where(feet_on_wall(contacts), p.assist, 0.0) * full
+
+
+def backward_pitch_rate(robot: RobotState) -> jax.Array:
+    return -robot.trunk_ang_vel[1]  # nose-up is negative about the trunk's y (left) axis
+
+
+# Reward terms: sign-free, named <quantity>[_<kernel>].
+def run_at_wall(robot: RobotState, m: Memory) -> jax.Array:
+    return jnp.where(m.touched_wall, 0.0, jnp.minimum(robot.trunk_lin_vel[0], MAX_SPEED))
+
+
+def pitch_rate(robot: RobotState, m: Memory) -> jax.Array:
+    rate = jnp.clip(backward_pitch_rate(robot), 0.0, MAX_PITCH_RATE)
+    return jnp.where(m.touched_wall & (m.rotation < FULL_TURN), rate, 0.0)
+
+
+def landing_upright(robot: RobotState, m: Memory) -> jax.Array:
+    return ((m.rotation >= FULL_TURN) & on_feet(robot)).astype(jnp.float32)
+
+
+def reward(robot: RobotState, action: jax.Array, last_action: jax.Array, p: Params, m: Memory):
+    terms = {
+        "run_at_wall": run_at_wall(robot, m),
+        "pitch_rate": pitch_rate(robot, m),
+        "landing_upright": landing_upright(robot, m),
+        "joint_torque_l2": joint_torque_l2(robot),
+    }
+    return weighted_reward(terms, WEIGHTS, CONTROL_DT)
+
+
+def terminated(robot: RobotState, p: Params) -> jax.Array:
+    return (trunk_clearance(robot) < 0.0) | (jnp.abs(robot.trunk_pos[1]) > LANE_HALF_WIDTH)
+
+
+def init_memory() -> Memory:
+    no, zero = jnp.zeros((), bool), jnp.zeros(())
+    return Memory(
+        touched_wall=no,
+        rotation=zero,
+        max_rotation=zero,
+        upright_steps=jnp.zeros((), jnp.int32),
+        held=no,
+    )
+
+
+def update_memory(m: Memory, robot: RobotState, p: Params) -> Memory:
+    touched = m.touched_wall | feet_on_wall(robot.contacts)
+    rotation = m.rotation + jnp.where(touched, backward_pitch_rate(robot) * CONTROL_DT, 0.0)
+    upright = jnp.where((rotation >= FULL_TURN) & on_feet(robot), m.upright_steps + 1, 0)
+    return Memory(
+        touched_wall=touched,
+        rotation=rotation,
+        max_rotation=jnp.maximum(m.max_rotation, rotation),
+        upright_steps=upright,
+        held=m.held | (upright >= HOLD_STEPS),
+    )
+
+
+def success(m: Memory, robot: RobotState, p: Params, terminated: jax.Array) -> jax.Array:
+    unaided = p.assist == 0.0
+    return (~terminated) & m.touched_wall & (m.max_rotation >= FULL_TURN) & m.held & unaided
+
+
+TASK = Task(
+    name="wall_backflip",
+    description="Run at a wall, flip backwards off it, land on the feet (unaided at mu = 1).",
+    scene="scene_wall.xml",
+    episode_length=EPISODE_LENGTH,
+    curriculum=CurriculumSpec(
+        kind="environment-driven",
+        quantity="wall angle",
+        unit="deg",
+        threshold=THRESHOLD,
+        step=STEP,
+        value=curriculum.wall_angle,
+        also={"assist_force_N": lambda mu: curriculum.assist_scale(mu) * ASSIST_LIFT},
+    ),
+    params=params,
+    reward=reward,
+    terminated=terminated,
+    init_memory=init_memory,
+    update_memory=update_memory,
+    success=success,
+    command=lambda p: jnp.stack([p.wall_angle, p.assist]),
+    episode_stats=lambda m: {
+        "max_rotation": m.max_rotation,
+        "touched_wall": m.touched_wall.astype(jnp.float32),
+    },
+    contact_pairs=WALL_PAIRS,
+    place_mocap=place_wall,
+    assist=assist,
+)

@@ -1,0 +1,190 @@
+"""Wall backflip on the CPU: the wall's angle and the assistive force follow mu (the force
+is zero off the wall and at mu = 1), reward-term signs, the success detector on synthetic
+trajectories, and in the env: contacts with a tilted wall as MuJoCo C finds them, and the
+assistive push turning the trunk backwards.
+"""
+
+import math
+
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+import pytest
+from helpers import c_touching_pairs, env_touching_pairs, hand_robot
+
+from mjx_skills.env import Env, EnvConfig
+from mjx_skills.robot import RobotState
+from mjx_skills.tasks import TASKS, wall_backflip
+
+WB = wall_backflip
+DT = 0.01
+N = len(WB.WALL_PAIRS)
+FEET = (1, 2, 3, 4)
+
+
+def robot(**kw) -> RobotState:
+    return hand_robot(n_contacts=N, **kw)
+
+
+def parts(r, memory=None, mu=0.0):
+    p = WB.params(jnp.float32(mu))
+    m = WB.init_memory() if memory is None else memory
+    _, terms = WB.reward(r, jnp.zeros(12), jnp.zeros(12), p, m)
+    return {k: float(v) for k, v in terms.items()}
+
+
+# --- curriculum: wall angle and help ---------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    "mu, angle, help_",
+    [(0.0, 45.0, 1.0), (0.25, 67.5, 1.0), (0.5, 90.0, 1.0), (0.75, 90.0, 0.5), (1.0, 90.0, 0.0)],
+)
+def test_wall_angle_and_help_follow_mu(mu, angle, help_):
+    p = WB.params(jnp.float32(mu))
+    assert math.degrees(float(p.wall_angle)) == pytest.approx(angle, abs=1e-4)
+    assert float(p.assist) == pytest.approx(help_, abs=1e-6)
+    assert float(WB.TASK.curriculum.value(jnp.float32(mu))) == pytest.approx(angle, abs=1e-4)
+    also = WB.TASK.curriculum.also["assist_force_N"](jnp.float32(mu))
+    assert float(also) == pytest.approx(help_ * WB.ASSIST_LIFT, abs=1e-4)
+
+
+@pytest.mark.parametrize("mu", [0.0, 0.2, 0.5, 1.0])
+def test_the_walls_face_meets_the_floor_at_its_angle(mu):
+    p = WB.params(jnp.float32(mu))
+    pos, quat = (np.asarray(a[0], np.float64) for a in WB.place_wall(p))
+    rot = np.zeros(9)
+    mujoco.mju_quat2Mat(rot, quat)
+    rot = rot.reshape(3, 3)
+    half = np.asarray(WB.WALL_HALF_SIZE)
+    # the bottom edge of the face towards the robot (local -x face, -z end)
+    corner = pos + rot @ np.array([-half[0], 0.0, -half[2]])
+    np.testing.assert_allclose(corner, [WB.WALL_BASE_X, 0.0, 0.0], atol=1e-5)
+    up_the_face = rot[:, 2]  # the slab's long axis
+    angle = math.degrees(math.atan2(up_the_face[2], up_the_face[0]))
+    assert angle == pytest.approx(math.degrees(float(p.wall_angle)), abs=1e-3)
+
+
+def test_help_only_on_the_wall_and_none_at_mu_1():
+    on, off = np.zeros(N), np.zeros(N)
+    on[list(FEET)] = 1.0
+    full = WB.assist(WB.params(jnp.float32(0.0)), jnp.asarray(on))
+    np.testing.assert_allclose(full, [0, 0, WB.ASSIST_LIFT, 0, -WB.ASSIST_PITCH_TORQUE, 0])
+    assert not np.any(np.asarray(WB.assist(WB.params(jnp.float32(0.0)), jnp.asarray(off))))
+    assert not np.any(np.asarray(WB.assist(WB.params(jnp.float32(1.0)), jnp.asarray(on))))
+    trunk_only = np.zeros(N)
+    trunk_only[0] = 1.0  # the trunk on the wall is no push-off
+    assert not np.any(np.asarray(WB.assist(WB.params(jnp.float32(0.0)), jnp.asarray(trunk_only))))
+
+
+def test_registered():
+    s = TASKS["wall_backflip"].summary()
+    assert s["curriculum"] == "environment-driven: wall angle 45 -> 90 deg"
+    assert s["scene"] == "scene_wall.xml"
+
+
+# --- reward terms ----------------------------------------------------------------------
+
+TOUCHED = WB.init_memory().replace(touched_wall=jnp.asarray(True))
+
+
+def test_running_at_the_wall_pays_until_the_feet_touch_it():
+    assert parts(robot(vx=2.0))["run_at_wall"] == pytest.approx(2.0 * DT)
+    assert parts(robot(vx=9.0))["run_at_wall"] == pytest.approx(WB.MAX_SPEED * DT)
+    assert parts(robot(vx=2.0), TOUCHED)["run_at_wall"] == 0.0
+
+
+def test_backward_pitch_pays_only_after_the_wall():
+    back = robot(pitch_rate=-8.0)
+    assert parts(back)["pitch_rate"] == 0.0  # a flip on the floor is not a wall flip
+    assert parts(back, TOUCHED)["pitch_rate"] == pytest.approx(8.0 * DT)
+    assert parts(robot(pitch_rate=8.0), TOUCHED)["pitch_rate"] == 0.0  # forwards
+    done = TOUCHED.replace(rotation=jnp.float32(WB.FULL_TURN + 0.1))
+    assert parts(back, done)["pitch_rate"] == 0.0
+
+
+def test_landing_upright_pays_after_the_turn():
+    done = TOUCHED.replace(rotation=jnp.float32(WB.FULL_TURN + 0.1))
+    assert parts(robot(), done)["landing_upright"] == pytest.approx(2.0 * DT)
+    assert parts(robot(), TOUCHED)["landing_upright"] == 0.0
+    assert parts(robot(pitch=2.5), done)["landing_upright"] == 0.0  # on its back
+
+
+# --- success on synthetic trajectories ---------------------------------------------------
+
+
+def flip(turn=1.02 * WB.FULL_TURN, touch=True, land_on_back=False, hold=60):
+    """Run up, touch the wall, turn `turn` backwards in 60 steps, then stand."""
+    states = [robot(x=0.02 * i, vx=2.0) for i in range(60)]
+    states.append(robot(x=1.3, vx=0.5, contacts=FEET if touch else ()))
+    rate = turn / (60 * DT)
+    for i in range(60):
+        states.append(robot(x=1.3, z=0.5, pitch=-rate * DT * (i + 1), pitch_rate=-rate))
+    end_pitch = math.pi if land_on_back else 0.0
+    states += [robot(x=1.0, z=0.28 if not land_on_back else 0.12, pitch=end_pitch)] * hold
+    return states
+
+
+def play(states, mu=1.0, terminated_at_end=False):
+    p = WB.params(jnp.float32(mu))
+    m = WB.init_memory()
+    for r in states:
+        m = WB.update_memory(m, r, p)
+    return bool(WB.success(m, states[-1], p, jnp.asarray(terminated_at_end))), m
+
+
+def test_a_landed_unaided_wall_flip_counts():
+    ok, m = play(flip())
+    assert ok and float(m.max_rotation) == pytest.approx(1.02 * WB.FULL_TURN, rel=1e-3)
+
+
+def test_what_does_not_count():
+    assert not play(flip(), mu=0.9)[0]  # the wall still helped
+    assert not play(flip(turn=math.pi))[0]  # half a flip
+    assert not play(flip(touch=False))[0]  # a flip without the wall
+    assert not play(flip(land_on_back=True))[0]
+    assert not play(flip(hold=40))[0]  # 0.4 s on the feet
+    assert not play(flip(), terminated_at_end=True)[0]
+
+
+# --- the env ---------------------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def env():
+    return Env(WB.TASK, EnvConfig(init_joint_noise=0.0, init_vel_noise=0.0))
+
+
+@pytest.fixture(scope="module")
+def step(env):
+    return jax.jit(env.step)
+
+
+def test_contacts_with_the_ramp_match_mujoco_c(env):
+    state = jax.jit(env.reset)(jax.random.PRNGKey(0), jnp.float32(0.0))  # a 45 deg ramp
+    qpos = state.physics.qpos.at[0].set(1.35)  # the front feet are in the ramp
+    physics = state.physics.replace(qpos=qpos)
+    ctrl = jnp.asarray(env.index.home_ctrl)
+    got = env_touching_pairs(env, physics, ctrl)
+    assert got == c_touching_pairs(env, qpos, ctrl, physics.mocap_pos, physics.mocap_quat)
+    assert {"FR_foot_wall", "FL_foot_wall"} <= got and "RR_foot_wall" not in got
+
+
+def test_the_walls_help_turns_the_trunk_backwards(env, step):
+    """The same state, once with the feet on the wall in the last step: the help lifts
+    the trunk and pitches it backwards; at mu = 1 there is no help."""
+    state = jax.jit(env.reset)(jax.random.PRNGKey(0), jnp.float32(0.0))
+    on = np.zeros(N, np.float32)
+    on[list(FEET)] = 1.0
+    action = jnp.zeros(12)
+
+    def after(contacts, mu):
+        s = state.replace(contacts=jnp.asarray(contacts), mu=jnp.float32(mu))
+        new, _ = step(s, action, jnp.float32(mu))
+        return np.asarray(new.physics.qvel)
+
+    off, helped, unaided = after(np.zeros(N), 0.0), after(on, 0.0), after(on, 1.0)
+    assert helped[4] - off[4] < -0.3  # backward pitch rate (trunk y), rad/s: 20 N m for 10 ms
+    assert helped[2] - off[2] > 0.02  # lifted
+    np.testing.assert_allclose(unaided, off, atol=1e-5)
