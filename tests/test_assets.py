@@ -1,4 +1,4 @@
-"""CPU tests for the shipped Go1 MJCF (assets/go1.xml) and flat scene.
+"""CPU tests for the shipped Go1 MJCF (assets/go1.xml), the flat scene and the skill scenes.
 
 Covers the model facts the trainer relies on (sizes, names, ranges, mass),
 that the `home` keyframe stands in MuJoCo C, that contacts come only from the
@@ -267,3 +267,52 @@ def test_mjx_matches_c_random_ctrl_converged(converged_model, mjx_rollout_conver
     assert x[:, 2].max() < 0.5
     assert np.abs(x[:, 2] - c[:, 2]).max() < 0.005
     assert np.abs(x[:, :2] - c[:, :2]).max() < 0.01
+
+
+# --------------------------------------------------------------------------
+# The skill scenes: MJX against MuJoCo C where the robot meets their bodies
+# --------------------------------------------------------------------------
+
+SCENE_BODIES = {
+    # scene: (mocap positions or None for the MJCF's, start x, the geom it must touch)
+    "scene_obstacle.xml": ([[1.6, 0.0, -0.3]], 1.2, "obstacle"),  # a 0.2 m box
+    "scene_wall.xml": (None, 1.1, "wall"),  # the vertical wall
+    "scene_platforms.xml": ([[1.6, 0.0, -0.25], [7.0, 0.0, 0.0]], 1.05, "step"),
+}
+
+
+@pytest.mark.parametrize("scene", sorted(SCENE_BODIES))
+def test_mjx_matches_c_against_scene_bodies(scene):
+    """The robot, standing, slides at 1.5 m/s into the scene's obstacle, wall or step;
+    with the solver converged, MJX and C agree on the trunk's path to a few mm."""
+    mocap, x0, body = SCENE_BODIES[scene]
+    m = mujoco.MjModel.from_xml_path(str(ASSETS / scene))
+    m.opt.iterations, m.opt.ls_iterations = 10, 10
+    d = mujoco.MjData(m)
+    mujoco.mj_resetDataKeyframe(m, d, m.key("home").id)
+    if mocap is not None:
+        d.mocap_pos[:] = mocap
+    d.qpos[0], d.qvel[0] = x0, 1.5
+    mujoco.mj_forward(m, d)
+    mx, dx0 = mjx.put_model(m), mjx.put_data(m, d)
+    ctrl = m.key("home").ctrl.astype(np.float32)
+    z = 1 if m.nq == 15 else 2  # the planar robot's qpos is (x, z, pitch, joints)
+    n = 40
+    c, touched = np.empty((n, 2)), False
+    body_geom = m.geom(body).id
+    for i in range(n):
+        d.ctrl[:] = ctrl
+        for _ in range(SUBSTEPS):
+            mujoco.mj_step(m, d)
+            touched |= any(body_geom in (k.geom1, k.geom2) for k in d.contact[: d.ncon])
+        c[i] = d.qpos[0], d.qpos[z]
+
+    def control_step(dx, _):
+        dx = dx.replace(ctrl=jnp.asarray(ctrl))
+        dx = jax.lax.fori_loop(0, SUBSTEPS, lambda _, x: mjx.step(mx, x), dx)
+        return dx, jnp.stack([dx.qpos[0], dx.qpos[z]])
+
+    _, x = jax.jit(lambda d0: jax.lax.scan(control_step, d0, None, length=n))(dx0)
+    assert touched, f"the robot never reached the {body}"
+    assert np.isfinite(np.asarray(x)).all()
+    np.testing.assert_allclose(np.asarray(x), c, atol=0.01)
