@@ -163,7 +163,9 @@ class EnvState:
     filter: jax.Array  # [2, 12] low-pass filter state
     last_action: jax.Array  # [action_size] (12, or 6 for a mirrored robot)
     mu: jax.Array  # the curriculum value this episode started with
-    contacts: jax.Array  # [len(task.contact_pairs)] touched in the last control step
+    # [len(task.contact_pairs)] touched in the last control step; None if the task reads
+    # none (a zero-size array cannot be checkpointed)
+    contacts: jax.Array | None
     memory: Memory  # the task's per-episode memory
     steps: jax.Array  # int32 control steps into the episode
     episode_return: jax.Array
@@ -236,6 +238,8 @@ class Env:
             )
         self.index = RobotIndex.resolve(self.mj_model, robot or task.robot)
         self._pair_geoms = contact_pair_geoms(self.mj_model, task.contact_pairs)
+        if task.assist is not None and not task.contact_pairs:
+            raise ValueError(f"task {task.name!r} has an assist but reads no contact pairs")
         self.model = mjx.put_model(self.mj_model, impl=config.impl)
         self._data_template = mjx.make_data(self.model)
         self._b, self._a = butterworth2(config.filter_cutoff_hz, 1.0 / CONTROL_DT)
@@ -317,7 +321,7 @@ class Env:
             filter=filter_rest_state(self._b, self._a, qpos[idx.qpos_joints]),
             last_action=last_action,
             mu=jnp.asarray(mu, jnp.float32),
-            contacts=robot.contacts,
+            contacts=robot.contacts if len(self._pair_geoms) else None,
             memory=self.task.init_memory(),
             steps=jnp.zeros((), jnp.int32),
             episode_return=jnp.zeros(()),
@@ -397,7 +401,7 @@ class Env:
             filter=filt,
             last_action=action,
             mu=state.mu,
-            contacts=robot.contacts,
+            contacts=robot.contacts if len(self._pair_geoms) else None,
             memory=memory,
             steps=steps,
             episode_return=episode_return,

@@ -1,7 +1,8 @@
 """The skill tasks through the whole trainer on the CPU: a few tiny iterations each, so
 the obstacle, wall and planar scenes, their contact reading, the wall's assistive force
 and the mirrored 2-D robot all run inside the jitted PPO iteration and the evaluator, and
-metrics.jsonl carries each curriculum's values in task units.
+metrics.jsonl carries each curriculum's values in task units, and a checkpoint of
+each resumes.
 
 (Whether a skill is *learned* is a GPU question: benchmarks/results/skills.json.)
 """
@@ -46,3 +47,9 @@ def test_a_skill_trains_and_logs_its_curriculum(task, tmp_path):
     assert math.isfinite(row["eval_mu1/return"]) and math.isfinite(row["step_reward"])
     assert row["diverged"] == 0.0
     assert checkpoint.steps(tmp_path) == [ITERATIONS]
+    # the checkpoint (with the mocap poses and contact flags in the env state) resumes
+    more = override(cfg, total_steps=(ITERATIONS + 1) * base.ppo.env_steps_per_iteration)
+    said = []
+    row = train(more, tmp_path, resume=True, say=said.append)
+    assert row["iteration"] == ITERATIONS + 1 and f"at iteration {ITERATIONS}" in said[0]
+    assert checkpoint.steps(tmp_path)[-1] == ITERATIONS + 1
