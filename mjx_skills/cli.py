@@ -3,6 +3,7 @@
     mjx-skills train TASK [--preset cpu|gpu|tiny] [--num-envs N] [--steps N]
                     [--task-option NAME=VALUE] ...
     mjx-skills train --resume RUN_DIR [--steps N]
+    mjx-skills eval RUN_DIR [--mu 1.0] [--episodes 1000]
     mjx-skills tasks [--json]
     mjx-skills sweep TASK --obs full,reduced --net small,large [--seeds N] [--steps N]
     mjx-skills plot RUN_OR_SWEEP_DIR... --out FILE.png [--x env_steps|wall_s]
@@ -102,7 +103,19 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="NAME=VALUE",
         help="a task option, e.g. obstacle_height=0.5 (see `mjx-skills tasks`)",
     )
+    t.add_argument(
+        "--max-minutes",
+        type=_finite_float,
+        dest="max_minutes",
+        help="stop after this many minutes, with a checkpoint",
+    )
     t.add_argument("--quiet", action="store_true", help="no progress display")
+
+    e = sub.add_parser("eval", help="evaluate a run's policy over many episodes")
+    e.add_argument("run_dir", type=pathlib.Path)
+    e.add_argument("--mu", type=_finite_float, default=1.0)
+    e.add_argument("--episodes", type=_count(2**16), default=1000)
+    e.add_argument("--seed", type=_nonneg_int, default=0)
 
     k = sub.add_parser("tasks", help="list the tasks")
     k.add_argument("--json", action="store_true", help="machine-readable list")
@@ -209,6 +222,7 @@ def _train_config(args):
         "eval_every": args.eval_every,
         "checkpoint_every": args.checkpoint_every,
         "mu_init": args.mu_init,
+        "max_minutes": args.max_minutes,
     }
     if args.resume is not None:
         config = load_run_config(args.resume)
@@ -217,7 +231,7 @@ def _train_config(args):
         if args.task_options:
             raise UsageError("--resume continues the saved config; cannot change task options")
         changed = {k: v for k, v in overrides.items() if v is not None}
-        allowed = {"total_steps", "eval_every", "checkpoint_every"}
+        allowed = {"total_steps", "eval_every", "checkpoint_every", "max_minutes"}
         if set(changed) - allowed:
             names = ", ".join(sorted(set(changed) - allowed))
             raise UsageError(f"--resume continues the saved config; cannot change {names}")
@@ -326,6 +340,22 @@ def cmd_plot(args) -> int:
     return 0
 
 
+def cmd_eval(args) -> int:
+    from mjx_skills.evaluate import EVAL_FILE, evaluate_run
+
+    try:
+        r = evaluate_run(args.run_dir, mu=args.mu, episodes=args.episodes, seed=args.seed)
+    except ValueError as e:
+        raise UsageError(str(e)) from None
+    print(
+        f"{r['task']} at mu {r['mu']:g} ({r['curriculum_value']:.3g} {r['curriculum_unit']}), "
+        f"checkpoint {r['checkpoint']}: success {r['success_rate']:.1%} over {r['episodes']} "
+        f"episodes, return {r['return']:.3g}, length {r['episode_length']:.0f}; "
+        f"wrote {args.run_dir / EVAL_FILE}"
+    )
+    return 0
+
+
 def cmd_render(args) -> int:
     from mjx_skills.render import render_run
 
@@ -366,6 +396,7 @@ def main(argv: list[str] | None = None) -> int:
             "sweep": cmd_sweep,
             "plot": cmd_plot,
             "render": cmd_render,
+            "eval": cmd_eval,
         }
         checkpoint.install_quiet_hook()  # tensorstore noise after reading a damaged file
         return commands[args.command](args)

@@ -27,6 +27,7 @@ class TrainConfig:
     eval_envs: int = 256
     checkpoint_every: int = 50  # iterations between checkpoints (and at the end)
     checkpoint_minutes: float = 0.0  # also checkpoint when this much wall time passed (0: off)
+    max_minutes: float = 0.0  # stop (with a checkpoint) after this long in one command (0: off)
     keep_checkpoints: int = 3
     mu_init: float = 0.0
     ppo: PPOConfig = PPOConfig()
@@ -43,6 +44,8 @@ class TrainConfig:
             raise ValueError("eval_every must be >= 0, checkpoint_every and keep >= 1")
         if not self.checkpoint_minutes >= 0.0:
             raise ValueError(f"checkpoint_minutes must be >= 0, got {self.checkpoint_minutes}")
+        if not 0.0 <= self.max_minutes <= 1e7:
+            raise ValueError(f"max_minutes must be in [0, 1e7], got {self.max_minutes}")
         if not 1 <= self.eval_envs <= 2**20:
             raise ValueError(f"eval_envs must be in 1..{2**20}, got {self.eval_envs}")
         if not 0.0 <= self.mu_init <= 1.0:

@@ -361,7 +361,8 @@ def make_iteration(env: Env, networks, optimizer, cfg: PPOConfig, mesh: Mesh):
 def make_evaluator(env: Env, networks, num_envs: int):
     """Build a jitted evaluation: deterministic policy, one episode per env at a given mu.
 
-    `evaluate(params, normalizer, mu, key) -> {return, success_rate, episode_length}`.
+    `evaluate(params, normalizer, mu, key) -> {return, success_rate, episode_length,
+    <the task's episode stats>}` (means over the episodes; e.g. `max_rotation`).
     Every episode ends within `episode_length` steps, so one scan of that length sees all.
     """
     make_policy = ppo_networks.make_inference_fn(networks)
@@ -373,23 +374,28 @@ def make_evaluator(env: Env, networks, num_envs: int):
         mu = per_env(mu, num_envs)
         state = jax.vmap(env.reset)(jax.random.split(key, num_envs), mu)
         zeros = jnp.zeros(num_envs)
-        init = (state, zeros.astype(bool), zeros, zeros, zeros.astype(bool))
+        stats = {k: zeros for k in env.task.episode_stats(env.task.init_memory())}
+        # per env: its first episode's return, length, success and stats
+        first_episode = {"return": zeros, "episode_length": zeros, "success": zeros, **stats}
 
         def one_step(carry, _):
-            state, finished, ret, ep_len, success = carry
+            state, finished, ep = carry
             action, _ = policy(state.obs, key)
             state, out = jax.vmap(env.step)(state, action, mu)
             first = out.done & ~finished
-            ret = jnp.where(first, out.episode_return, ret)
-            ep_len = jnp.where(first, out.episode_length, ep_len)
-            success = jnp.where(first, out.success, success)
-            return (state, finished | out.done, ret, ep_len, success), None
+            now = {
+                "return": out.episode_return,
+                "episode_length": out.episode_length,
+                "success": out.success,
+                **out.episode_stats,
+            }
+            ep = {k: jnp.where(first, now[k].astype(jnp.float32), v) for k, v in ep.items()}
+            return (state, finished | out.done, ep), None
 
-        (_, _, ret, ep_len, success), _ = jax.lax.scan(one_step, init, None, length=length)
-        return {
-            "return": ret.mean(),
-            "success_rate": success.astype(jnp.float32).mean(),
-            "episode_length": ep_len.mean(),
-        }
+        init = (state, zeros.astype(bool), first_episode)
+        (_, _, ep), _ = jax.lax.scan(one_step, init, None, length=length)
+        means = {k: v.mean() for k, v in ep.items()}
+        means["success_rate"] = means.pop("success")
+        return means
 
     return evaluate

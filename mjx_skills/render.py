@@ -16,20 +16,12 @@ import mujoco
 import numpy as np
 from PIL import Image, ImageDraw
 
-from mjx_skills import checkpoint, ppo
+from mjx_skills import ppo
 from mjx_skills.brax_parts import networks as ppo_networks
-from mjx_skills.train import Run, load_run_config
+from mjx_skills.evaluate import load_run
+from mjx_skills.train import Run
 
 VIDEO_SUFFIXES = (".mp4", ".gif")
-
-
-def load_run(run_dir: pathlib.Path) -> tuple[Run, ppo.TrainState]:
-    """The run's config and its newest readable checkpoint (on one device)."""
-    run_dir = pathlib.Path(run_dir)
-    config = load_run_config(run_dir)
-    run = Run.build(config, devices=jax.local_devices()[:1])
-    restored = checkpoint.restore_latest(run_dir, run.initial_state())
-    return run, restored.state
 
 
 def rollout(run: Run, state: ppo.TrainState, mu: float, episodes: int = 1, seed: int = 0):
@@ -167,7 +159,7 @@ def render_run(
     for p, ok in ((out, VIDEO_SUFFIXES), (sheet, (".png",))):
         if p is not None and pathlib.Path(p).suffix not in ok:
             raise ValueError(f"{p}: expected a {' or '.join(ok)} file")
-    run, state = load_run(run_dir)
+    run, state, _ = load_run(run_dir)
     qpos, outs = rollout(run, state, mu, episodes)
     spec = run.env.task.curriculum
     value = float(spec.value(mu))

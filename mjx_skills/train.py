@@ -97,6 +97,7 @@ def _structural(config: TrainConfig) -> dict:
         "eval_every",
         "checkpoint_every",
         "checkpoint_minutes",
+        "max_minutes",
         "keep_checkpoints",
         "eval_envs",
     ):
@@ -260,7 +261,12 @@ def train(
                 # read the flag once: a signal arriving later in this iteration is handled
                 # at the next boundary, so "saved at N" is never said without the save
                 stop = flag["stop"]
-                last = it == total or stop or (stop_after and it - start >= stop_after)
+                out_of_time = config.max_minutes and (
+                    time.perf_counter() - t_start >= 60.0 * config.max_minutes
+                )
+                last = (
+                    it == total or stop or out_of_time or (stop_after and it - start >= stop_after)
+                )
                 if (config.eval_every and it % config.eval_every == 0) or last:
                     row |= run.eval_row(state)
                 log.write(row)
@@ -273,6 +279,12 @@ def train(
                     last_save = time.perf_counter()
                 if stop:
                     say(f"{stop}: saved checkpoint at iteration {it} in {run_dir}")
+                    break
+                if out_of_time and it < total:
+                    say(
+                        f"time limit of {config.max_minutes:g} min: saved checkpoint at "
+                        f"iteration {it} in {run_dir}"
+                    )
                     break
                 if stop_after and it - start >= stop_after:
                     break

@@ -247,7 +247,7 @@ def _render_facts(run_dir: str, tmp: str) -> dict:
 
     # expected frame count, independently of render_run: every 10th state of each env's
     # first episode, which is first-done index + 1 states long
-    run, state = render.load_run(run_dir)
+    run, state, _ = render.load_run(run_dir)
     qpos, outs = render.rollout(run, state, 1.0, 2)
     done = np.asarray(outs.done)
     lengths = []

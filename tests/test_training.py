@@ -318,6 +318,48 @@ def learning_gains(cfg, root) -> dict[str, float]:
     return {k: float(np.mean(v)) for k, v in gains.items()}
 
 
+def test_time_limit_stops_with_a_checkpoint_and_resumes(cfg, tmp_path):
+    said: list[str] = []
+    row = train(override(cfg, max_minutes=1e-6), tmp_path, say=said.append)
+    assert row["iteration"] == 1 and checkpoint.steps(tmp_path) == [1]
+    assert said[-1].startswith("time limit of 1e-06 min: saved checkpoint at iteration 1")
+    row = train(cfg, tmp_path, resume=True, say=quiet)
+    assert row["iteration"] == ITERATIONS
+
+
+def test_eval_command_writes_eval_json(run_a, capsys):
+    from mjx_skills.cli import main
+
+    assert main(["eval", str(run_a), "--episodes", "8", "--mu", "0.5"]) == 0
+    out = capsys.readouterr().out
+    assert "checkpoint 6: success" in out and "over 8 episodes" in out
+    result = json.loads((run_a / "eval.json").read_text())
+    assert result["task"] == "locomotion" and result["checkpoint"] == 6
+    assert result["episodes"] == 8 and result["mu"] == 0.5
+    assert result["curriculum_value"] == pytest.approx(1.5)  # m/s at mu = 0.5
+    assert 0.0 <= result["success_rate"] <= 1.0
+    assert 1 <= result["episode_length"] <= get_task("locomotion").episode_length
+    (run_a / "eval.json").unlink()  # the run dir is shared with other tests
+
+
+@pytest.mark.parametrize(
+    "args, words", [(["--mu", "2"], "mu must be in"), (["--episodes", "0"], "--episodes")]
+)
+def test_eval_bad_input(run_a, capsys, args, words):
+    from mjx_skills.cli import main
+
+    assert main(["eval", str(run_a), *args]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and words in err
+
+
+def test_eval_of_a_missing_run(tmp_path, capsys):
+    from mjx_skills.cli import main
+
+    assert main(["eval", str(tmp_path / "nope")]) == 2
+    assert "not a run dir" in capsys.readouterr().err
+
+
 def test_ppo_improves_the_return(cfg, tmp_path):
     """~77k env steps per seed, 16 envs: the policy learns to stay up and to move towards
     the target speed. Per seed the gains are noisy (one seed's initial policy rarely falls),

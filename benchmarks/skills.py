@@ -1,0 +1,118 @@
+"""Train skills to mu = 1 on this device, evaluate each 1000 episodes at mu = 1, and
+record the results in benchmarks/results/skills.json (--out; one entry per task, replaced
+on a rerun) with each run's curriculum curve as <task>_curriculum.png beside it.
+
+    python benchmarks/skills.py backflip barrel_roll            # the default time budgets
+    python benchmarks/skills.py running_jump --minutes 15 --seed 1
+
+Each run stops at its time budget (the issue's targets: flips 5 min, running jump 15,
+double jump and wall backflip 30) or its step budget, with a checkpoint; the run dirs
+stay under --runs-dir for `mjx-skills render` and `mjx-skills eval`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import pathlib
+import shlex
+import shutil
+import sys
+
+import jax
+
+from mjx_skills import logs
+from mjx_skills.config import PRESETS, override
+from mjx_skills.evaluate import evaluate_run
+from mjx_skills.train import train
+
+MINUTES = {
+    "locomotion": 5.0,
+    "backflip": 5.0,
+    "barrel_roll": 5.0,
+    "running_jump": 15.0,
+    "double_jump": 30.0,
+    "wall_backflip": 30.0,
+}
+RESULTS = pathlib.Path(__file__).parent / "results"
+
+
+def minutes_to_mu_1(rows: list[dict]) -> float | None:
+    """Wall minutes at the first iteration that ended with mu = 1 (None: never)."""
+    for r in rows:
+        if r["mu"] >= 1.0 - 1e-6:
+            return round(r["wall_s"] / 60.0, 2)
+    return None
+
+
+def run_one(task: str, a: argparse.Namespace) -> dict:
+    minutes = a.minutes or MINUTES.get(task, 15.0)
+    config = override(
+        PRESETS[a.preset],
+        task=task,
+        seed=a.seed,
+        total_steps=a.steps,
+        max_minutes=minutes,
+        **{"ppo.num_envs": a.num_envs},
+    )
+    run_dir = a.runs_dir / task
+    if run_dir.exists():
+        shutil.rmtree(run_dir)
+    train(config, run_dir, say=lambda line: print(f"[{task}] {line}", flush=True))
+    rows = logs.read_metrics(run_dir)
+    ev = evaluate_run(run_dir, mu=1.0, episodes=a.episodes, seed=a.seed)
+    spec_value = f"{ev['curriculum_value']:g} {ev['curriculum_unit']}"
+    if (run_dir / logs.CURVE).exists():
+        shutil.copy(run_dir / logs.CURVE, a.out.parent / f"{task}_curriculum.png")
+    command = f"python benchmarks/skills.py {task} --minutes {minutes:g} --seed {a.seed}"
+    if a.num_envs:
+        command += f" --num-envs {a.num_envs}"
+    if a.preset != "gpu":
+        command += f" --preset {a.preset}"
+    return {
+        "task": task,
+        "device": jax.devices()[0].device_kind,
+        "target": spec_value,
+        "success_rate": round(ev["success_rate"], 4),
+        "episodes": ev["episodes"],
+        "eval_return": round(ev["return"], 3),
+        "final_mu": round(rows[-1]["mu"], 4),
+        "minutes_to_mu_1": minutes_to_mu_1(rows),
+        "minutes_total": round(rows[-1]["wall_s"] / 60.0, 2),
+        "env_steps": rows[-1]["env_steps"],
+        "seed": a.seed,
+        "num_envs": config.ppo.num_envs,
+        "command": command,
+    }
+
+
+def merge(path: pathlib.Path, entries: list[dict]) -> list[dict]:
+    """The results file with these tasks' entries replaced (others kept)."""
+    old = json.loads(path.read_text()) if path.exists() else []
+    done = {e["task"] for e in entries}
+    return [e for e in old if e["task"] not in done] + entries
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("tasks", nargs="+")
+    p.add_argument("--minutes", type=float, help="time budget per task (default: per task)")
+    p.add_argument("--steps", type=int, default=2_000_000_000, help="step budget per task")
+    p.add_argument("--num-envs", type=int, dest="num_envs")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--preset", default="gpu", choices=sorted(PRESETS))
+    p.add_argument("--episodes", type=int, default=1000)
+    p.add_argument("--runs-dir", type=pathlib.Path, default=pathlib.Path("runs/skills"))
+    p.add_argument("--out", type=pathlib.Path, default=RESULTS / "skills.json")
+    a = p.parse_args()
+    a.out.parent.mkdir(parents=True, exist_ok=True)
+    entries = []
+    for task in a.tasks:
+        entries.append(run_one(task, a))
+        print(json.dumps(entries[-1]), flush=True)
+        a.out.write_text(json.dumps(merge(a.out, entries), indent=2) + "\n")
+    print(f"wrote {a.out} ({shlex.join(sys.argv)})")
+
+
+if __name__ == "__main__":
+    main()
