@@ -7,8 +7,8 @@
   lateral axis so that the face towards the robot meets the floor 1.5 m ahead of the
   start at the wall's angle.
 
-  Contacts, all explicit pairs: feet and trunk with the floor, and trunk, feet and calves
-  with the wall.
+  Contacts, all explicit pairs: feet, calves and trunk with the floor (the robot goes
+  upside down), and trunk, feet and calves with the wall.
 -->
 <mujoco model="go1_wall">
   <include file="go1.xml"/>
@@ -56,5 +56,9 @@
     <pair name="FL_calf_wall" geom1="wall" geom2="FL_calf" condim="3" friction="0.8 0.8 0.005 0.0001 0.0001"/>
     <pair name="RR_calf_wall" geom1="wall" geom2="RR_calf" condim="3" friction="0.8 0.8 0.005 0.0001 0.0001"/>
     <pair name="RL_calf_wall" geom1="wall" geom2="RL_calf" condim="3" friction="0.8 0.8 0.005 0.0001 0.0001"/>
+    <pair name="FR_calf_floor" geom1="floor" geom2="FR_calf" condim="3" friction="0.8 0.8 0.005 0.0001 0.0001"/>
+    <pair name="FL_calf_floor" geom1="floor" geom2="FL_calf" condim="3" friction="0.8 0.8 0.005 0.0001 0.0001"/>
+    <pair name="RR_calf_floor" geom1="floor" geom2="RR_calf" condim="3" friction="0.8 0.8 0.005 0.0001 0.0001"/>
+    <pair name="RL_calf_floor" geom1="floor" geom2="RL_calf" condim="3" friction="0.8 0.8 0.005 0.0001 0.0001"/>
   </contact>
 </mujoco>

@@ -2,12 +2,19 @@
 
     python benchmarks/throughput.py [--task locomotion] [--num-envs 8192] [--iterations 20]
                                     [--out benchmarks/results/throughput.json]
+    python benchmarks/throughput.py --grid --tasks locomotion,running_jump,backflip \
+        --sizes 4096,8192,16384,32768 [--impls jax,warp]
+
+The grid measures every (task, size, impl) in its own process (so compile time and peak
+memory are that configuration's alone) and adds the results as `rows` beside the
+headline fields of the first task at --num-envs.
 
 (a) raw ceiling: `lax.scan` over a batched `mjx.step` of the task's scene (the
     mjx-testspeed pattern of ../shared/bench/physics_speed.py), physics steps/s;
 (b) training: whole PPO iterations (rollout + curriculum + SGD) of `mjx-skills train`'s
     GPU preset at the same env count, env steps/s after the first iteration;
-(c) compile_s: time from the first call to the first finished iteration.
+(c) compile_s: time from the first call to the first finished iteration;
+(d) peak_mem_bytes_per_env: the device's peak memory in use over the process (GPU), per env.
 ratio = train env steps/s x substeps / raw physics steps/s (target >= 0.5).
 """
 
@@ -17,6 +24,8 @@ import argparse
 import json
 import pathlib
 import platform
+import subprocess
+import sys
 import time
 
 import jax
@@ -76,33 +85,26 @@ def train_env_steps_per_s(config, iterations: int) -> tuple[float, float, dict]:
     return iterations * config.ppo.env_steps_per_iteration / dt, compile_s, metrics
 
 
-def main() -> None:
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--task", default="locomotion")
-    p.add_argument("--num-envs", type=int, default=8192)
-    p.add_argument("--iterations", type=int, default=20)
-    p.add_argument("--raw-steps", type=int, default=400)
-    p.add_argument(
-        "--out", type=pathlib.Path, default=pathlib.Path("benchmarks/results/throughput.json")
-    )
-    a = p.parse_args()
+def peak_memory_bytes() -> int | None:
+    """The device's peak bytes in use so far (None where the backend does not say)."""
+    stats = jax.devices()[0].memory_stats() or {}
+    return stats.get("peak_bytes_in_use")
 
-    config = override(PRESETS["gpu"], task=a.task, **{"ppo.num_envs": a.num_envs})
-    env = Env(get_task(a.task), config.env)  # the same model and options as training
-    raw = raw_physics_steps_per_s(env, a.num_envs, a.raw_steps)
-    print(f"raw physics: {raw:,.0f} steps/s at {a.num_envs} envs", flush=True)
-    sps, compile_s, metrics = train_env_steps_per_s(config, a.iterations)
+
+def measure(task: str, num_envs: int, iterations: int, raw_steps: int, impl: str) -> dict:
+    """One configuration: raw ceiling, training throughput, compile time, peak memory."""
+    config = override(PRESETS["gpu"], task=task, **{"ppo.num_envs": num_envs, "env.impl": impl})
+    env = Env(get_task(task), config.env)  # the same model and options as training
+    raw = raw_physics_steps_per_s(env, num_envs, raw_steps)
+    print(f"{task} {impl} {num_envs}: raw physics {raw:,.0f} steps/s", flush=True)
+    sps, compile_s, _ = train_env_steps_per_s(config, iterations)
     substeps = config.env.substeps
-    result = {
-        "device": str(jax.devices()[0].device_kind),
-        "platform": jax.default_backend(),
-        "versions": {
-            "jax": jax.__version__,
-            "mujoco": mujoco.__version__,
-            "python": platform.python_version(),
-        },
-        "task": a.task,
-        "num_envs": a.num_envs,
+    peak = peak_memory_bytes()
+    return {
+        "task": task,
+        "scene": env.task.scene,
+        "impl": impl,
+        "num_envs": num_envs,
         "unroll_length": config.ppo.unroll_length,
         "num_minibatches": config.ppo.num_minibatches,
         "num_epochs": config.ppo.num_epochs,
@@ -113,10 +115,66 @@ def main() -> None:
         "raw_physics_steps_per_s": round(raw),
         "ratio": round(sps * substeps / raw, 3),
         "compile_s": round(compile_s, 1),
+        "peak_mem_bytes_per_env": None if peak is None else round(peak / num_envs),
+    }
+
+
+def grid_rows(a: argparse.Namespace) -> list[dict]:
+    """Each (task, size, impl) in a fresh process of this script."""
+    rows = []
+    for task in a.tasks.split(","):
+        for impl in a.impls.split(","):
+            for n in (int(x) for x in a.sizes.split(",")):
+                cmd = [sys.executable, __file__, "--row", "--task", task, "--num-envs", str(n)]
+                cmd += ["--impl", impl, "--iterations", str(a.iterations)]
+                cmd += ["--raw-steps", str(a.raw_steps)]
+                done = subprocess.run(cmd, capture_output=True, text=True)
+                if done.returncode != 0:  # e.g. out of memory at the largest size: say so
+                    tail = (done.stderr.strip().splitlines() or ["?"])[-1][:200]
+                    rows.append({"task": task, "impl": impl, "num_envs": n, "error": tail})
+                else:
+                    rows.append(json.loads(done.stdout.strip().splitlines()[-1]))
+                print(json.dumps(rows[-1]), flush=True)
+    return rows
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--task", default="locomotion")
+    p.add_argument("--num-envs", type=int, default=8192)
+    p.add_argument("--iterations", type=int, default=20)
+    p.add_argument("--raw-steps", type=int, default=400)
+    p.add_argument("--impl", default="jax")
+    p.add_argument("--grid", action="store_true", help="also measure --tasks x --sizes x --impls")
+    p.add_argument("--tasks", default="locomotion,running_jump,backflip")
+    p.add_argument("--sizes", default="4096,8192,16384,32768")
+    p.add_argument("--impls", default="jax")
+    p.add_argument("--row", action="store_true", help=argparse.SUPPRESS)  # one grid cell
+    p.add_argument(
+        "--out", type=pathlib.Path, default=pathlib.Path("benchmarks/results/throughput.json")
+    )
+    a = p.parse_args()
+    if a.row:
+        print(json.dumps(measure(a.task, a.num_envs, a.iterations, a.raw_steps, a.impl)))
+        return
+
+    head = measure(a.task, a.num_envs, a.iterations, a.raw_steps, a.impl)
+    result = {
+        "device": str(jax.devices()[0].device_kind),
+        "platform": jax.default_backend(),
+        "versions": {
+            "jax": jax.__version__,
+            "mujoco": mujoco.__version__,
+            "python": platform.python_version(),
+        },
+        **head,
         "command": f"python benchmarks/throughput.py --task {a.task} --num-envs {a.num_envs} "
         f"--iterations {a.iterations}",
         "date": time.strftime("%Y-%m-%d"),
     }
+    if a.grid:
+        result["rows"] = grid_rows(a)
+        result["command"] += f" --grid --tasks {a.tasks} --sizes {a.sizes} --impls {a.impls}"
     print(json.dumps(result, indent=1), flush=True)
     a.out.parent.mkdir(parents=True, exist_ok=True)
     a.out.write_text(json.dumps(result, indent=1) + "\n")

@@ -12,11 +12,13 @@ WEIGHTS = {
     "off_axis_rate_l2": -0.05,
     "joint_torque_l2": -2e-4,
 }
-# R_bar: a full turn earns about 2 pi ~ 6.3 of rotation reward (dt-scaled, paid until the
-# turn is done). 5.0 asks that most episodes nearly complete a turn before the penalty for
-# a bad landing grows; a step of 0.1 adds 1.0 of penalty at a time (max 10), small beside
-# the flip's 6.3, so a policy that lands most flips keeps passing R_bar.
-THRESHOLD = 5.0
+# R_bar: a full turn earns up to 2 pi ~ 6.3 of rotation reward (dt-scaled, paid until the
+# turn is done), a flip with a third of its turn on the ground ~5.2, a tumble over the legs
+# ~3.1 (rotation on the ground pays half). 4.5 asks that most episodes nearly complete a
+# flip before the penalty for a bad landing grows, and no tumble passes it; a step of 0.1
+# adds 1.0 of penalty at a time (max 10), small beside the flip's reward, so a policy that
+# lands most flips keeps passing R_bar.
+THRESHOLD = 4.5
 STEP = 0.1
 
 TASK = make_rotation_task(

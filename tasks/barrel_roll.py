@@ -11,8 +11,8 @@ WEIGHTS = {
     "off_axis_rate_l2": -0.1,  # pitch: keeps the roll a roll
     "joint_torque_l2": -2e-4,
 }
-# R_bar and step: as the backflip (a full turn earns ~6.3; see tasks/backflip.py).
-THRESHOLD = 5.0
+# R_bar and step: as the backflip (a rolled-over tumble stays below it; see tasks/backflip.py).
+THRESHOLD = 4.5
 STEP = 0.1
 
 TASK = make_rotation_task(

@@ -2,15 +2,22 @@
 then a landing on the feet (the paper's flips). Each task file picks the axis, direction
 and weights; the curriculum (curricula/flip.py) phases in the termination penalty.
 
+A flip is a turn in the air, not a tumble over the feet: the scene
+(assets/scene_acrobatics.xml) makes the calves collide with the floor, and the task reads
+the feet's and calves' floor contacts to tell flight from ground.
+
 Reward terms (sign-free; weights in the task file):
 - `rotation_rate`: the angular velocity about the flip axis in the flip direction, clipped
   at `max_rate` and paid only until a full turn is done (so spinning on does not pay);
+  rotation with a foot or calf on the floor pays `GROUND_SHARE` of it (the take-off and
+  landing earn, but a tumble over the legs earns half what a flip does);
 - `off_axis_rate_l2`: squared angular velocity about the axis that must stay still (the
   trunk's long axis for a backflip, the pitch axis for a barrel roll);
 - `joint_torque_l2`.
 An episode ends when the trunk touches the ground (box-plane clearance from the trunk's
-pose): a flip spun on the back cannot count. Success needs a full turn, then the feet:
-upright, the trunk clear of the ground, for `hold_steps` in a row.
+pose): a flip spun on the back cannot count. Success needs a full turn with at least
+`AIRBORNE_TURN` of it in flight, then the feet: upright, the trunk clear of the ground,
+for `hold_steps` in a row.
 """
 
 from __future__ import annotations
@@ -28,7 +35,11 @@ from mjx_skills.robot import RobotState
 from mjx_skills.task import CONTROL_DT, CurriculumSpec, Task, weighted_reward
 
 FULL_TURN = 2.0 * math.pi
+AIRBORNE_TURN = math.pi  # a real flip turns most of its 2 pi in flight; a tumble, none of it
+GROUND_SHARE = 0.5  # of the rotation reward, while a foot or calf touches the floor
 AXES = {"roll": 0, "pitch": 1, "yaw": 2}
+LEGS = ("FR", "FL", "RR", "RL")
+FLOOR_PAIRS = tuple(f"{leg}_{part}_floor" for part in ("foot", "calf") for leg in LEGS)
 
 
 @struct.dataclass
@@ -40,11 +51,17 @@ class Params:
 class Memory:
     rotation: jax.Array  # accumulated rotation in the flip direction (rad)
     max_rotation: jax.Array  # the largest it has been this episode
+    airborne_rotation: jax.Array  # the part of it turned with no foot or calf on the floor
     upright_steps: jax.Array  # consecutive steps on the feet after a full turn
 
 
 def params(mu: jax.Array) -> Params:
     return Params(termination_penalty=jnp.asarray(curriculum.termination_penalty(mu), jnp.float32))
+
+
+def on_ground(robot: RobotState) -> jax.Array:
+    """A foot or a calf touches the floor (the task's contact pairs)."""
+    return jnp.any(robot.contacts > 0.0)
 
 
 def make_rotation_task(
@@ -65,6 +82,7 @@ def make_rotation_task(
 
     def rotation_rate(robot: RobotState, m: Memory) -> jax.Array:
         rate = jnp.clip(direction * robot.trunk_ang_vel[spin], 0.0, max_rate)
+        rate = rate * jnp.where(on_ground(robot), GROUND_SHARE, 1.0)
         return jnp.where(m.rotation < FULL_TURN, rate, 0.0)
 
     def off_axis_rate_l2(robot: RobotState) -> jax.Array:
@@ -83,19 +101,27 @@ def make_rotation_task(
 
     def init_memory() -> Memory:
         zero = jnp.zeros(())
-        return Memory(rotation=zero, max_rotation=zero, upright_steps=jnp.zeros((), jnp.int32))
+        return Memory(
+            rotation=zero,
+            max_rotation=zero,
+            airborne_rotation=zero,
+            upright_steps=jnp.zeros((), jnp.int32),
+        )
 
     def update_memory(m: Memory, robot: RobotState, p: Params) -> Memory:
-        rotation = m.rotation + direction * robot.trunk_ang_vel[spin] * CONTROL_DT
+        turned = direction * robot.trunk_ang_vel[spin] * CONTROL_DT
+        rotation = m.rotation + turned
         landed = (rotation >= FULL_TURN) & on_feet(robot)
         return Memory(
             rotation=rotation,
             max_rotation=jnp.maximum(m.max_rotation, rotation),
+            airborne_rotation=m.airborne_rotation + jnp.where(on_ground(robot), 0.0, turned),
             upright_steps=jnp.where(landed, m.upright_steps + 1, 0),
         )
 
     def success(m: Memory, robot: RobotState, p: Params, terminated: jax.Array) -> jax.Array:
-        return (~terminated) & (m.max_rotation >= FULL_TURN) & (m.upright_steps >= hold_steps)
+        flipped = (m.max_rotation >= FULL_TURN) & (m.airborne_rotation >= AIRBORNE_TURN)
+        return (~terminated) & flipped & (m.upright_steps >= hold_steps)
 
     def command(p: Params) -> jax.Array:
         return jnp.zeros((0,))
@@ -103,7 +129,7 @@ def make_rotation_task(
     return Task(
         name=name,
         description=description,
-        scene="scene_flat.xml",
+        scene="scene_acrobatics.xml",
         episode_length=episode_length,
         curriculum=CurriculumSpec(
             kind="task-driven",
@@ -120,5 +146,9 @@ def make_rotation_task(
         update_memory=update_memory,
         success=success,
         command=command,
-        episode_stats=lambda m: {"max_rotation": m.max_rotation},
+        episode_stats=lambda m: {
+            "max_rotation": m.max_rotation,
+            "airborne_rotation": m.airborne_rotation,
+        },
+        contact_pairs=FLOOR_PAIRS,
     )

@@ -6,14 +6,16 @@ help out, so at mu = 1 the flip is the robot's own.
 The wall is a mocap slab (assets/scene_wall.xml) placed from mu at each reset. Reward
 terms, sign-free with signed weights below:
 - `run_at_wall`: forward speed (capped) until the first foot touches the wall;
-- `pitch_rate`: backward pitch rate after the wall contact, until a full turn is done;
+- `pitch_rate`: backward pitch rate after the wall contact, until a full turn is done
+  (half of it while a foot or calf is on the floor: a flip, not a tumble; as the flips);
 - `landing_upright`: 1 per step on the feet after the full turn;
 - `joint_torque_l2`;
 - early termination (the trunk hits the ground, the robot leaves the lane), fixed penalty.
 The assistive force is a wrench on the trunk (lift and a backward pitching torque),
 applied in a control step when a foot touched the wall in the one before.
-Success: the feet touch the wall, the trunk turns a full 2 pi backwards, the robot lands
-on its feet and stays on them 0.5 s, with zero assistive force (only at mu = 1).
+Success: the feet touch the wall, the trunk turns a full 2 pi backwards (at least pi of
+it off the floor), the robot lands on its feet and stays on them 0.5 s, with zero
+assistive force (only at mu = 1).
 """
 
 from __future__ import annotations
@@ -29,6 +31,7 @@ from mjx_skills.posture import on_feet, trunk_clearance
 from mjx_skills.rewards import joint_torque_l2
 from mjx_skills.robot import RobotState
 from mjx_skills.task import CONTROL_DT, CurriculumSpec, Task, weighted_reward
+from mjx_skills.tasks.rotation import AIRBORNE_TURN, FLOOR_PAIRS, GROUND_SHARE
 
 EPISODE_LENGTH = 250  # 2.5 s: the run-up, the flip and 0.5 s on the feet
 WALL_BASE_X = 1.5  # m: where the wall's face meets the floor
@@ -50,6 +53,7 @@ WALL_PAIRS = tuple(
     )
 )
 FEET_ON_WALL = slice(1, 5)  # the foot pairs within WALL_PAIRS
+ON_FLOOR = slice(len(WALL_PAIRS), len(WALL_PAIRS) + len(FLOOR_PAIRS))  # feet, calves
 
 WEIGHTS = {
     "run_at_wall": 1.0,
@@ -77,6 +81,7 @@ class Memory:
     touched_wall: jax.Array  # a foot has touched the wall (bool)
     rotation: jax.Array  # backward pitch accumulated since then (rad)
     max_rotation: jax.Array
+    airborne_rotation: jax.Array  # the part of it turned with no foot or calf on the floor
     upright_steps: jax.Array  # int32, consecutive steps on the feet after the full turn
     held: jax.Array  # HOLD_STEPS reached (bool)
 
@@ -112,6 +117,10 @@ def assist(p: Params, contacts: jax.Array) -> jax.Array:
     return jnp.where(feet_on_wall(contacts), p.assist, 0.0) * full
 
 
+def on_floor(robot: RobotState) -> jax.Array:
+    return jnp.max(robot.contacts[ON_FLOOR]) > 0.0
+
+
 def backward_pitch_rate(robot: RobotState) -> jax.Array:
     return -robot.trunk_ang_vel[1]  # nose-up is negative about the trunk's y (left) axis
 
@@ -123,6 +132,7 @@ def run_at_wall(robot: RobotState, m: Memory) -> jax.Array:
 
 def pitch_rate(robot: RobotState, m: Memory) -> jax.Array:
     rate = jnp.clip(backward_pitch_rate(robot), 0.0, MAX_PITCH_RATE)
+    rate = rate * jnp.where(on_floor(robot), GROUND_SHARE, 1.0)
     return jnp.where(m.touched_wall & (m.rotation < FULL_TURN), rate, 0.0)
 
 
@@ -150,6 +160,7 @@ def init_memory() -> Memory:
         touched_wall=no,
         rotation=zero,
         max_rotation=zero,
+        airborne_rotation=zero,
         upright_steps=jnp.zeros((), jnp.int32),
         held=no,
     )
@@ -157,12 +168,14 @@ def init_memory() -> Memory:
 
 def update_memory(m: Memory, robot: RobotState, p: Params) -> Memory:
     touched = m.touched_wall | feet_on_wall(robot.contacts)
-    rotation = m.rotation + jnp.where(touched, backward_pitch_rate(robot) * CONTROL_DT, 0.0)
+    turned = jnp.where(touched, backward_pitch_rate(robot) * CONTROL_DT, 0.0)
+    rotation = m.rotation + turned
     upright = jnp.where((rotation >= FULL_TURN) & on_feet(robot), m.upright_steps + 1, 0)
     return Memory(
         touched_wall=touched,
         rotation=rotation,
         max_rotation=jnp.maximum(m.max_rotation, rotation),
+        airborne_rotation=m.airborne_rotation + jnp.where(on_floor(robot), 0.0, turned),
         upright_steps=upright,
         held=m.held | (upright >= HOLD_STEPS),
     )
@@ -170,7 +183,8 @@ def update_memory(m: Memory, robot: RobotState, p: Params) -> Memory:
 
 def success(m: Memory, robot: RobotState, p: Params, terminated: jax.Array) -> jax.Array:
     unaided = p.assist == 0.0
-    return (~terminated) & m.touched_wall & (m.max_rotation >= FULL_TURN) & m.held & unaided
+    flipped = (m.max_rotation >= FULL_TURN) & (m.airborne_rotation >= AIRBORNE_TURN)
+    return (~terminated) & m.touched_wall & flipped & m.held & unaided
 
 
 TASK = Task(
@@ -196,9 +210,10 @@ TASK = Task(
     command=lambda p: jnp.stack([p.wall_angle, p.assist]),
     episode_stats=lambda m: {
         "max_rotation": m.max_rotation,
+        "airborne_rotation": m.airborne_rotation,
         "touched_wall": m.touched_wall.astype(jnp.float32),
     },
-    contact_pairs=WALL_PAIRS,
+    contact_pairs=WALL_PAIRS + FLOOR_PAIRS,
     place_mocap=place_wall,
     assist=assist,
 )

@@ -22,8 +22,13 @@ def quat(axis: int, angle: float) -> np.ndarray:
     return q
 
 
-def robot(z=0.25, q=(1.0, 0.0, 0.0, 0.0), ang_vel=(0.0, 0.0, 0.0)) -> RobotState:
+FEET_DOWN = (0, 1, 2, 3)  # the foot-floor pairs of rotation.FLOOR_PAIRS
+
+
+def robot(z=0.25, q=(1.0, 0.0, 0.0, 0.0), ang_vel=(0.0, 0.0, 0.0), contacts=()) -> RobotState:
     q = jnp.asarray(q, jnp.float32)
+    c = np.zeros(len(rotation.FLOOR_PAIRS), np.float32)
+    c[list(contacts)] = 1.0
     return RobotState(
         trunk_pos=jnp.asarray([0.0, 0.0, z], jnp.float32),
         trunk_quat=q,
@@ -34,6 +39,7 @@ def robot(z=0.25, q=(1.0, 0.0, 0.0, 0.0), ang_vel=(0.0, 0.0, 0.0)) -> RobotState
         joint_pos=jnp.zeros(12),
         joint_vel=jnp.zeros(12),
         joint_torque=jnp.zeros(12),
+        contacts=jnp.asarray(c),
     )
 
 
@@ -110,17 +116,30 @@ def test_termination_penalty_follows_mu():
         assert float(p.termination_penalty) == pytest.approx(penalty)
 
 
-def trajectory(axis: int, direction: float, turn: float, land_upright: bool, hold: int = 60):
-    """Robot states of a flip: rotate by `turn` rad over 50 steps, then `hold` steps at the
-    final orientation (on the feet if `land_upright`, else on the back)."""
+def trajectory(
+    axis: int,
+    direction: float,
+    turn: float,
+    land_upright: bool,
+    hold: int = 60,
+    grounded: tuple[int, ...] = (),
+):
+    """Robot states of a flip: rotate by `turn` rad over 50 steps (in the air, or with the
+    `grounded` pairs touching: a tumble), then `hold` steps at the final orientation (on
+    the feet if `land_upright`, else on the back)."""
     steps = 50
     rate = direction * turn / (steps * DT)
     states = [
-        robot(0.4, quat(axis, direction * turn * (i + 1) / steps), ang_vel=_w(axis, rate))
+        robot(
+            0.4,
+            quat(axis, direction * turn * (i + 1) / steps),
+            ang_vel=_w(axis, rate),
+            contacts=grounded,
+        )
         for i in range(steps)
     ]
     final = quat(axis, direction * turn) if land_upright else quat(axis, math.pi)
-    states += [robot(0.25, final) for _ in range(hold)]
+    states += [robot(0.25, final, contacts=FEET_DOWN) for _ in range(hold)]
     return jax.tree.map(lambda *x: jnp.stack(x), *states)
 
 
@@ -167,3 +186,28 @@ def test_full_barrel_roll_counts_and_a_backflip_does_not():
     assert ok
     _, ok = play(barrel_roll.TASK, trajectory(1, -1.0, 2 * math.pi, land_upright=True))
     assert not ok
+
+
+def test_a_tumble_over_the_legs_is_no_flip():
+    """A full turn with a foot or a calf on the floor throughout, landed: not a flip."""
+    for grounded in (FEET_DOWN[:1], (6,)):  # a front foot; a rear calf
+        m, ok = play(backflip.TASK, trajectory(1, -1.0, 2 * math.pi, True, grounded=grounded))
+        assert float(m.max_rotation) >= 2 * math.pi - 1e-3
+        assert float(m.airborne_rotation) == 0.0 and not ok
+
+
+def test_rotation_on_the_ground_pays_half():
+    spin = (0.0, -8.0, 0.0)
+    _, air = terms(backflip.TASK, robot(ang_vel=spin))
+    _, ground = terms(backflip.TASK, robot(ang_vel=spin, contacts=FEET_DOWN[2:]))
+    assert air["rotation_rate"] == pytest.approx(8.0 * DT)
+    assert ground["rotation_rate"] == pytest.approx(rotation.GROUND_SHARE * 8.0 * DT)
+
+
+def test_flips_read_the_floor_contacts_of_feet_and_calves():
+    from mjx_skills.env import load_model
+
+    model = load_model(backflip.TASK.scene)
+    for name in rotation.FLOOR_PAIRS:
+        model.pair(name)  # raises KeyError if the scene lacks it
+    assert backflip.TASK.contact_pairs == barrel_roll.TASK.contact_pairs == rotation.FLOOR_PAIRS

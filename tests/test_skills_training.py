@@ -21,6 +21,7 @@ ITERATIONS = 2
 
 # task -> (metrics key of the curriculum value, its value at mu = 0, other logged keys)
 EXPECT = {
+    "backflip": ("termination_penalty", 0.0, ["episode/airborne_rotation", "eval/max_rotation"]),
     "running_jump": ("obstacle_height", -0.05, ["episode/cleared", "reward/obstacle_contact"]),
     "wall_backflip": ("wall_angle", 45.0, ["assist_force_N", "reward/pitch_rate"]),
     "double_jump": ("platform_height", 0.10, ["step_height_m", "episode/reached_platform"]),

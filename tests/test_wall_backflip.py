@@ -19,7 +19,7 @@ from mjx_skills.tasks import TASKS, wall_backflip
 
 WB = wall_backflip
 DT = 0.01
-N = len(WB.WALL_PAIRS)
+N = len(WB.WALL_PAIRS) + len(WB.FLOOR_PAIRS)
 FEET = (1, 2, 3, 4)
 
 
@@ -114,13 +114,20 @@ def test_landing_upright_pays_after_the_turn():
 # --- success on synthetic trajectories ---------------------------------------------------
 
 
-def flip(turn=1.02 * WB.FULL_TURN, touch=True, land_on_back=False, hold=60):
-    """Run up, touch the wall, turn `turn` backwards in 60 steps, then stand."""
+FLOOR = tuple(range(len(WB.WALL_PAIRS), N))  # feet and calves on the floor
+
+
+def flip(turn=1.02 * WB.FULL_TURN, touch=True, land_on_back=False, hold=60, tumble=False):
+    """Run up, touch the wall, turn `turn` backwards in 60 steps (in the air, or with a
+    calf on the floor if `tumble`), then stand."""
     states = [robot(x=0.02 * i, vx=2.0) for i in range(60)]
     states.append(robot(x=1.3, vx=0.5, contacts=FEET if touch else ()))
     rate = turn / (60 * DT)
     for i in range(60):
-        states.append(robot(x=1.3, z=0.5, pitch=-rate * DT * (i + 1), pitch_rate=-rate))
+        grounded = FLOOR[-1:] if tumble else ()
+        states.append(
+            robot(x=1.3, z=0.5, pitch=-rate * DT * (i + 1), pitch_rate=-rate, contacts=grounded)
+        )
     end_pitch = math.pi if land_on_back else 0.0
     states += [robot(x=1.0, z=0.28 if not land_on_back else 0.12, pitch=end_pitch)] * hold
     return states
@@ -146,6 +153,8 @@ def test_what_does_not_count():
     assert not play(flip(land_on_back=True))[0]
     assert not play(flip(hold=40))[0]  # 0.4 s on the feet
     assert not play(flip(), terminated_at_end=True)[0]
+    ok, m = play(flip(tumble=True))  # the turn made over a leg on the floor
+    assert not ok and float(m.airborne_rotation) == 0.0
 
 
 # --- the env ---------------------------------------------------------------------------

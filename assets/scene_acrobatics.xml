@@ -1,0 +1,45 @@
+<!--
+  Flat ground for acrobatics (backflip, barrel roll): scene_flat.xml plus the calves
+  against the floor. A flipping robot goes upside down and lands on bent legs; without
+  these pairs its knees and shins would pass through the ground, and a "flip" could be
+  a tumble supported on legs sunk in the floor.
+-->
+<mujoco model="go1_acrobatics">
+  <include file="go1.xml"/>
+
+  <option timestep="0.0025" integrator="Euler" solver="Newton" iterations="1" ls_iterations="5">
+    <flag eulerdamp="disable"/>
+  </option>
+
+  <statistic center="0 0 0.1" extent="0.8"/>
+
+  <visual>
+    <global offwidth="640" offheight="480" azimuth="-130" elevation="-20"/>
+    <headlight diffuse="0.6 0.6 0.6" ambient="0.3 0.3 0.3" specular="0 0 0"/>
+    <rgba haze="0.15 0.25 0.35 1"/>
+    <quality shadowsize="4096"/>
+  </visual>
+
+  <asset>
+    <texture name="skybox" type="skybox" builtin="gradient" rgb1="0.3 0.5 0.7" rgb2="0 0 0" width="512" height="3072"/>
+    <texture name="groundplane" type="2d" builtin="checker" mark="edge" rgb1="0.2 0.3 0.4" rgb2="0.1 0.2 0.3" markrgb="0.8 0.8 0.8" width="300" height="300"/>
+    <material name="groundplane" texture="groundplane" texuniform="true" texrepeat="5 5" reflectance="0.2"/>
+  </asset>
+
+  <worldbody>
+    <light name="sun" pos="0 0 1.5" dir="0 0 -1" directional="true"/>
+    <geom name="floor" type="plane" size="0 0 0.05" material="groundplane" contype="0" conaffinity="0"/>
+  </worldbody>
+
+  <contact>
+    <pair name="FR_foot_floor" geom1="floor" geom2="FR_foot" condim="3" friction="0.8 0.8 0.005 0.0001 0.0001"/>
+    <pair name="FL_foot_floor" geom1="floor" geom2="FL_foot" condim="3" friction="0.8 0.8 0.005 0.0001 0.0001"/>
+    <pair name="RR_foot_floor" geom1="floor" geom2="RR_foot" condim="3" friction="0.8 0.8 0.005 0.0001 0.0001"/>
+    <pair name="RL_foot_floor" geom1="floor" geom2="RL_foot" condim="3" friction="0.8 0.8 0.005 0.0001 0.0001"/>
+    <pair name="trunk_floor" geom1="floor" geom2="trunk" condim="3" friction="0.8 0.8 0.005 0.0001 0.0001"/>
+    <pair name="FR_calf_floor" geom1="floor" geom2="FR_calf" condim="3" friction="0.8 0.8 0.005 0.0001 0.0001"/>
+    <pair name="FL_calf_floor" geom1="floor" geom2="FL_calf" condim="3" friction="0.8 0.8 0.005 0.0001 0.0001"/>
+    <pair name="RR_calf_floor" geom1="floor" geom2="RR_calf" condim="3" friction="0.8 0.8 0.005 0.0001 0.0001"/>
+    <pair name="RL_calf_floor" geom1="floor" geom2="RL_calf" condim="3" friction="0.8 0.8 0.005 0.0001 0.0001"/>
+  </contact>
+</mujoco>
