@@ -113,10 +113,29 @@ def _is_event_loop_noise(unraisable) -> bool:
     return isinstance(exc, RuntimeError) and "Event loop is closed" in str(exc)
 
 
+def _is_damaged_read_noise(record: logging.LogRecord) -> bool:
+    """asyncio's 'Task exception was never retrieved' for a tensorstore read of a damaged
+    checkpoint that orbax abandoned (we report the damage ourselves, in one line)."""
+    exc = record.exc_info[1] if record.exc_info else None
+    text = str(exc) if exc is not None else ""
+    return record.getMessage().startswith("Task exception was never retrieved") and (
+        "DATA_LOSS" in text or "tensorstore_spec" in text
+    )
+
+
+class _DropDamagedReadNoise(logging.Filter):
+    def filter(self, record: logging.LogRecord) -> bool:
+        return not _is_damaged_read_noise(record)
+
+
 def install_quiet_hook() -> None:
     """Reading damaged chunks makes tensorstore's background callbacks raise 'Event loop
-    is closed' after orbax is done, sometimes much later; they are noise (the failure was
-    already reported). A process that restores checkpoints (the CLI) installs this once."""
+    is closed' after orbax is done, sometimes much later, and leaves failed read tasks that
+    asyncio logs when they are collected; both are noise (the failure was already
+    reported). A process that restores checkpoints (the CLI) installs this once."""
+    asyncio_log = logging.getLogger("asyncio")
+    if not any(isinstance(f, _DropDamagedReadNoise) for f in asyncio_log.filters):
+        asyncio_log.addFilter(_DropDamagedReadNoise())
     previous = sys.unraisablehook
     if getattr(previous, "_mjx_skills_quiet", False):
         return

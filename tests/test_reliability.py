@@ -388,6 +388,29 @@ def test_cli_all_checkpoints_damaged_prints_one_stderr_line(damaged_cli, mode):
     _one_error_line(r.stderr)
 
 
+def test_quiet_hook_drops_only_the_damaged_read_noise():
+    """asyncio logs 'Task exception was never retrieved' when an abandoned tensorstore
+    read of a damaged checkpoint is collected, at a moment that depends on the garbage
+    collector (CI saw it once); the filter drops that record and nothing else."""
+    import logging
+
+    checkpoint.install_quiet_hook()
+    checkpoint.install_quiet_hook()  # idempotent
+    log = logging.getLogger("asyncio")
+    filters = [f for f in log.filters if isinstance(f, checkpoint._DropDamagedReadNoise)]
+    assert len(filters) == 1
+
+    def record(msg, exc):
+        info = (type(exc), exc, None) if exc is not None else None
+        return log.makeRecord("asyncio", logging.ERROR, __file__, 1, msg, None, info)
+
+    lost = "Task exception was never retrieved\nfuture: <Task finished coro=<...>>"
+    noise = ValueError('DATA_LOSS: Error opening "zarr" driver: Error reading ...')
+    assert not filters[0].filter(record(lost, noise))
+    assert filters[0].filter(record(lost, ValueError("some other failure")))
+    assert filters[0].filter(record("Executing <Task> took 0.2 seconds", None))
+
+
 def _edit_config(run_dir: pathlib.Path, group: str, field: str, value) -> None:
     path = run_dir / logs.CONFIG
     config = json.loads(path.read_text())

@@ -1,8 +1,10 @@
-"""The skill tasks through the whole trainer on the CPU: a few tiny iterations each, so
-the obstacle, wall and planar scenes, their contact reading, the wall's assistive force
-and the mirrored 2-D robot all run inside the jitted PPO iteration and the evaluator, and
-metrics.jsonl carries each curriculum's values in task units, and a checkpoint of
-each resumes.
+"""Skill tasks through the whole trainer on the CPU: a few tiny iterations each, so
+mocap placement, contact reading, the wall's assistive force and the mirrored 2-D robot
+run inside the jitted PPO iteration and the evaluator, metrics.jsonl carries each
+curriculum's values in task units, and a checkpoint with all of it resumes.
+
+Two tasks cover those paths (each compile costs a minute on two cores; running_jump and
+the flips step their envs under jit in their own test files).
 
 (Whether a skill is *learned* is a GPU question: benchmarks/results/skills.json.)
 """
@@ -21,9 +23,11 @@ ITERATIONS = 2
 
 # task -> (metrics key of the curriculum value, its value at mu = 0, other logged keys)
 EXPECT = {
-    "backflip": ("termination_penalty", 0.0, ["episode/airborne_rotation", "eval/max_rotation"]),
-    "running_jump": ("obstacle_height", -0.05, ["episode/cleared", "reward/obstacle_contact"]),
-    "wall_backflip": ("wall_angle", 45.0, ["assist_force_N", "reward/pitch_rate"]),
+    "wall_backflip": (
+        "wall_angle",
+        45.0,
+        ["assist_force_N", "reward/pitch_rate", "episode/airborne_rotation", "eval/max_rotation"],
+    ),
     "double_jump": ("platform_height", 0.10, ["step_height_m", "episode/reached_platform"]),
 }
 
@@ -48,6 +52,8 @@ def test_a_skill_trains_and_logs_its_curriculum(task, tmp_path):
     assert math.isfinite(row["eval_mu1/return"]) and math.isfinite(row["step_reward"])
     assert row["diverged"] == 0.0
     assert checkpoint.steps(tmp_path) == [ITERATIONS]
+    if task != "wall_backflip":  # one resume (a recompile) is enough
+        return
     # the checkpoint (with the mocap poses and contact flags in the env state) resumes
     more = override(cfg, total_steps=(ITERATIONS + 1) * base.ppo.env_steps_per_iteration)
     said = []
