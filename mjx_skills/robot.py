@@ -31,8 +31,19 @@ class RobotSpec:
     trunk_geom: str = "trunk"
     joints: tuple[str, ...] = tuple(f"{leg}_{j}" for leg in LEGS for j in JOINTS_PER_LEG)
     feet: tuple[str, ...] = tuple(f"{leg}_foot" for leg in LEGS)
+    calves: tuple[str, ...] = tuple(f"{leg}_calf" for leg in LEGS)
     home_key: str = "home"
     mirror_left: bool = False  # left legs copy the right ones (abduction sign flipped)
+
+    @property
+    def collision_geoms(self) -> tuple[str, ...]:
+        """Trunk, feet, calves: what scenes pair with their obstacles, in this order."""
+        return (self.trunk_geom, *self.feet, *self.calves)
+
+    def pairs_with(self, scene_geom: str) -> tuple[str, ...]:
+        """The scene's pair names for `scene_geom` against each collision geom, named
+        `<robot geom>_<scene geom>` as the scenes in assets/ name them."""
+        return tuple(f"{g}_{scene_geom}" for g in self.collision_geoms)
 
 
 GO1 = RobotSpec()

@@ -35,13 +35,10 @@ STAND_CLEARANCE = 0.15  # m: the trunk's centre above the platform's top when st
 HOLD_STEPS = 50  # 0.5 s standing on the platform
 TERMINATION_PENALTY = 5.0
 
-ROBOT_GEOMS = (
-    "trunk",
-    *(f"{leg}_{part}" for part in ("foot", "calf") for leg in "FR FL RR RL".split()),
-)
+ROBOT_GEOMS = GO1_PLANAR.collision_geoms  # trunk, 4 feet, 4 calves
 CONTACT_PAIRS = (
-    *(f"{g}_step" for g in ROBOT_GEOMS),
-    *(f"{g}_platform" for g in ROBOT_GEOMS),
+    *GO1_PLANAR.pairs_with("step"),
+    *GO1_PLANAR.pairs_with("platform"),
     "trunk_floor",
 )
 TRUNK_PAIRS = [0, len(ROBOT_GEOMS), 2 * len(ROBOT_GEOMS)]  # trunk on step, platform, floor

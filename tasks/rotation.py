@@ -31,15 +31,14 @@ from flax import struct
 from mjx_skills.curricula import flip as curriculum
 from mjx_skills.posture import on_feet, trunk_clearance
 from mjx_skills.rewards import joint_torque_l2
-from mjx_skills.robot import RobotState
+from mjx_skills.robot import GO1, RobotState
 from mjx_skills.task import CONTROL_DT, CurriculumSpec, Task, weighted_reward
 
 FULL_TURN = 2.0 * math.pi
 AIRBORNE_TURN = math.pi  # a real flip turns most of its 2 pi in flight; a tumble, none of it
 GROUND_SHARE = 0.5  # of the rotation reward, while a foot or calf touches the floor
 AXES = {"roll": 0, "pitch": 1, "yaw": 2}
-LEGS = ("FR", "FL", "RR", "RL")
-FLOOR_PAIRS = tuple(f"{leg}_{part}_floor" for part in ("foot", "calf") for leg in LEGS)
+FLOOR_PAIRS = tuple(f"{g}_floor" for g in (*GO1.feet, *GO1.calves))  # scene_acrobatics.xml
 
 
 @struct.dataclass

@@ -25,7 +25,7 @@ from flax import struct
 from mjx_skills.curricula import running_jump as curriculum
 from mjx_skills.posture import on_feet, trunk_clearance
 from mjx_skills.rewards import joint_torque_l2
-from mjx_skills.robot import RobotState
+from mjx_skills.robot import GO1, RobotState
 from mjx_skills.spline import ClampedSpline
 from mjx_skills.task import CONTROL_DT, CurriculumSpec, Task, weighted_reward
 
@@ -43,14 +43,8 @@ HOLD_STEPS = 100  # 1 s on the feet after landing
 TERMINATION_PENALTY = 5.0
 
 # the pairs of assets/scene_obstacle.xml the task reads, in this order
-OBSTACLE_PAIRS = tuple(
-    f"{g}_obstacle"
-    for g in (
-        "trunk",
-        *(f"{leg}_{part}" for part in ("foot", "calf") for leg in "FR FL RR RL".split()),
-    )
-)
-FOOT_FLOOR_PAIRS = tuple(f"{leg}_foot_floor" for leg in ("FR", "FL", "RR", "RL"))
+OBSTACLE_PAIRS = GO1.pairs_with("obstacle")  # trunk, 4 feet, 4 calves
+FOOT_FLOOR_PAIRS = tuple(f"{foot}_floor" for foot in GO1.feet)
 
 WEIGHTS = {
     "forward_velocity": 1.0,

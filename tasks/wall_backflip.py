@@ -29,14 +29,13 @@ from flax import struct
 from mjx_skills.curricula import wall_backflip as curriculum
 from mjx_skills.posture import on_feet, trunk_clearance
 from mjx_skills.rewards import joint_torque_l2
-from mjx_skills.robot import RobotState
+from mjx_skills.robot import GO1, RobotState
 from mjx_skills.task import CONTROL_DT, CurriculumSpec, Task, weighted_reward
-from mjx_skills.tasks.rotation import AIRBORNE_TURN, FLOOR_PAIRS, GROUND_SHARE
+from mjx_skills.tasks.rotation import AIRBORNE_TURN, FLOOR_PAIRS, FULL_TURN, GROUND_SHARE
 
 EPISODE_LENGTH = 250  # 2.5 s: the run-up, the flip and 0.5 s on the feet
 WALL_BASE_X = 1.5  # m: where the wall's face meets the floor
 WALL_HALF_SIZE = (0.05, 2.0, 1.0)  # the slab of scene_wall.xml: thickness, width, length
-FULL_TURN = 2.0 * math.pi
 MAX_SPEED = 3.0  # m/s: running faster at the wall earns no more
 MAX_PITCH_RATE = 15.0  # rad/s: pitch rate beyond this earns no more
 LANE_HALF_WIDTH = 1.0  # m
@@ -45,13 +44,7 @@ TERMINATION_PENALTY = 2.0
 ASSIST_LIFT = 60.0  # N upwards at full help (about half the robot's weight)
 ASSIST_PITCH_TORQUE = 20.0  # N m backwards at full help
 
-WALL_PAIRS = tuple(
-    f"{g}_wall"
-    for g in (
-        "trunk",
-        *(f"{leg}_{part}" for part in ("foot", "calf") for leg in "FR FL RR RL".split()),
-    )
-)
+WALL_PAIRS = GO1.pairs_with("wall")  # trunk, 4 feet, 4 calves
 FEET_ON_WALL = slice(1, 5)  # the foot pairs within WALL_PAIRS
 ON_FLOOR = slice(len(WALL_PAIRS), len(WALL_PAIRS) + len(FLOOR_PAIRS))  # feet, calves
 
