@@ -273,6 +273,11 @@ class Env:
             self.index.commanded,
         )
 
+    def _kept_contacts(self, robot: RobotState) -> jax.Array | None:
+        """The contact flags the next step's assist reads; None for a task that reads no
+        contacts (a zero-size array cannot be checkpointed)."""
+        return robot.contacts if len(self._pair_geoms) else None
+
     def joint_targets(self, action: jax.Array) -> jax.Array:
         """Action in [-1, 1] -> joint position targets, within the joint ranges (for a
         mirrored robot the action drives the right legs and the left ones copy them)."""
@@ -321,7 +326,7 @@ class Env:
             filter=filter_rest_state(self._b, self._a, qpos[idx.qpos_joints]),
             last_action=last_action,
             mu=jnp.asarray(mu, jnp.float32),
-            contacts=robot.contacts if len(self._pair_geoms) else None,
+            contacts=self._kept_contacts(robot),
             memory=self.task.init_memory(),
             steps=jnp.zeros((), jnp.int32),
             episode_return=jnp.zeros(()),
@@ -401,7 +406,7 @@ class Env:
             filter=filt,
             last_action=action,
             mu=state.mu,
-            contacts=robot.contacts if len(self._pair_geoms) else None,
+            contacts=self._kept_contacts(robot),
             memory=memory,
             steps=steps,
             episode_return=episode_return,

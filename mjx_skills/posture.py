@@ -19,6 +19,12 @@ def trunk_clearance(robot: RobotState) -> jax.Array:
     return robot.trunk_pos[2] - jnp.sum(jnp.abs(rz) * jnp.asarray(TRUNK_HALF_SIZES))
 
 
+def touching(contacts: jax.Array, which=slice(None)) -> jax.Array:
+    """Whether any of the task's contact pairs `which` (indices or a slice into
+    `RobotState.contacts`) touched in the control step. False when there are none."""
+    return jnp.any(contacts[which] > 0.0)
+
+
 def on_feet(robot: RobotState, min_up: float = 0.9, min_clearance: float = 0.05) -> jax.Array:
     """Upright (trunk z axis near world up) with the trunk well clear of the ground."""
     return (-robot.gravity[2] > min_up) & (trunk_clearance(robot) > min_clearance)

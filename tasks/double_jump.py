@@ -22,6 +22,7 @@ import jax.numpy as jnp
 from flax import struct
 
 from mjx_skills.curricula import double_jump as curriculum
+from mjx_skills.posture import touching
 from mjx_skills.rewards import joint_torque_l2
 from mjx_skills.robot import GO1_PLANAR, RobotState
 from mjx_skills.task import CONTROL_DT, CurriculumSpec, Task, weighted_reward
@@ -89,7 +90,7 @@ def reward(robot: RobotState, action: jax.Array, last_action: jax.Array, p: Para
 
 
 def terminated(robot: RobotState, p: Params) -> jax.Array:
-    trunk_hit = jnp.max(robot.contacts[jnp.asarray(TRUNK_PAIRS)]) > 0.0
+    trunk_hit = touching(robot.contacts, jnp.asarray(TRUNK_PAIRS))
     tilted = -robot.gravity[2] < jnp.cos(MAX_TILT)
     return trunk_hit | tilted
 
@@ -112,7 +113,7 @@ def init_memory() -> Memory:
 
 
 def update_memory(m: Memory, robot: RobotState, p: Params) -> Memory:
-    feet = m.feet_on_platform | (jnp.max(robot.contacts[FEET_ON_PLATFORM]) > 0.0)
+    feet = m.feet_on_platform | touching(robot.contacts, FEET_ON_PLATFORM)
     standing = jnp.where(feet & standing_on_platform(robot, p), m.standing_steps + 1, 0)
     return Memory(
         feet_on_platform=feet,

@@ -29,7 +29,7 @@ import jax.numpy as jnp
 from flax import struct
 
 from mjx_skills.curricula import flip as curriculum
-from mjx_skills.posture import on_feet, trunk_clearance
+from mjx_skills.posture import on_feet, touching, trunk_clearance
 from mjx_skills.rewards import joint_torque_l2
 from mjx_skills.robot import GO1, RobotState
 from mjx_skills.task import CONTROL_DT, CurriculumSpec, Task, weighted_reward
@@ -60,7 +60,17 @@ def params(mu: jax.Array) -> Params:
 
 def on_ground(robot: RobotState) -> jax.Array:
     """A foot or a calf touches the floor (the task's contact pairs)."""
-    return jnp.any(robot.contacts > 0.0)
+    return touching(robot.contacts)
+
+
+def flight_weighted(rate: jax.Array, grounded: jax.Array) -> jax.Array:
+    """The rotation reward's rate: full in the air, `GROUND_SHARE` of it on the ground."""
+    return rate * jnp.where(grounded, GROUND_SHARE, 1.0)
+
+
+def airborne_part(turned: jax.Array, grounded: jax.Array) -> jax.Array:
+    """The part of a step's rotation that counts towards `AIRBORNE_TURN`."""
+    return jnp.where(grounded, 0.0, turned)
 
 
 def make_rotation_task(
@@ -81,7 +91,7 @@ def make_rotation_task(
 
     def rotation_rate(robot: RobotState, m: Memory) -> jax.Array:
         rate = jnp.clip(direction * robot.trunk_ang_vel[spin], 0.0, max_rate)
-        rate = rate * jnp.where(on_ground(robot), GROUND_SHARE, 1.0)
+        rate = flight_weighted(rate, on_ground(robot))
         return jnp.where(m.rotation < FULL_TURN, rate, 0.0)
 
     def off_axis_rate_l2(robot: RobotState) -> jax.Array:
@@ -114,7 +124,7 @@ def make_rotation_task(
         return Memory(
             rotation=rotation,
             max_rotation=jnp.maximum(m.max_rotation, rotation),
-            airborne_rotation=m.airborne_rotation + jnp.where(on_ground(robot), 0.0, turned),
+            airborne_rotation=m.airborne_rotation + airborne_part(turned, on_ground(robot)),
             upright_steps=jnp.where(landed, m.upright_steps + 1, 0),
         )
 

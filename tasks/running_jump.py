@@ -23,7 +23,7 @@ import jax.numpy as jnp
 from flax import struct
 
 from mjx_skills.curricula import running_jump as curriculum
-from mjx_skills.posture import on_feet, trunk_clearance
+from mjx_skills.posture import on_feet, touching, trunk_clearance
 from mjx_skills.rewards import joint_torque_l2
 from mjx_skills.robot import GO1, RobotState
 from mjx_skills.spline import ClampedSpline
@@ -112,7 +112,7 @@ def obstacle_contact(robot: RobotState) -> jax.Array:
 
 
 def feet_on_floor(robot: RobotState) -> jax.Array:
-    return jnp.max(robot.contacts[len(OBSTACLE_PAIRS) :]) > 0.0
+    return touching(robot.contacts, slice(len(OBSTACLE_PAIRS), None))
 
 
 def past_obstacle(robot: RobotState) -> jax.Array:

@@ -27,11 +27,17 @@ import jax.numpy as jnp
 from flax import struct
 
 from mjx_skills.curricula import wall_backflip as curriculum
-from mjx_skills.posture import on_feet, trunk_clearance
+from mjx_skills.posture import on_feet, touching, trunk_clearance
 from mjx_skills.rewards import joint_torque_l2
 from mjx_skills.robot import GO1, RobotState
 from mjx_skills.task import CONTROL_DT, CurriculumSpec, Task, weighted_reward
-from mjx_skills.tasks.rotation import AIRBORNE_TURN, FLOOR_PAIRS, FULL_TURN, GROUND_SHARE
+from mjx_skills.tasks.rotation import (
+    AIRBORNE_TURN,
+    FLOOR_PAIRS,
+    FULL_TURN,
+    airborne_part,
+    flight_weighted,
+)
 
 EPISODE_LENGTH = 250  # 2.5 s: the run-up, the flip and 0.5 s on the feet
 WALL_BASE_X = 1.5  # m: where the wall's face meets the floor
@@ -100,7 +106,7 @@ def place_wall(p: Params) -> tuple[jax.Array, jax.Array]:
 
 
 def feet_on_wall(contacts: jax.Array) -> jax.Array:
-    return jnp.max(contacts[FEET_ON_WALL]) > 0.0
+    return touching(contacts, FEET_ON_WALL)
 
 
 def assist(p: Params, contacts: jax.Array) -> jax.Array:
@@ -111,7 +117,7 @@ def assist(p: Params, contacts: jax.Array) -> jax.Array:
 
 
 def on_floor(robot: RobotState) -> jax.Array:
-    return jnp.max(robot.contacts[ON_FLOOR]) > 0.0
+    return touching(robot.contacts, ON_FLOOR)
 
 
 def backward_pitch_rate(robot: RobotState) -> jax.Array:
@@ -125,7 +131,7 @@ def run_at_wall(robot: RobotState, m: Memory) -> jax.Array:
 
 def pitch_rate(robot: RobotState, m: Memory) -> jax.Array:
     rate = jnp.clip(backward_pitch_rate(robot), 0.0, MAX_PITCH_RATE)
-    rate = rate * jnp.where(on_floor(robot), GROUND_SHARE, 1.0)
+    rate = flight_weighted(rate, on_floor(robot))
     return jnp.where(m.touched_wall & (m.rotation < FULL_TURN), rate, 0.0)
 
 
@@ -168,7 +174,7 @@ def update_memory(m: Memory, robot: RobotState, p: Params) -> Memory:
         touched_wall=touched,
         rotation=rotation,
         max_rotation=jnp.maximum(m.max_rotation, rotation),
-        airborne_rotation=m.airborne_rotation + jnp.where(on_floor(robot), 0.0, turned),
+        airborne_rotation=m.airborne_rotation + airborne_part(turned, on_floor(robot)),
         upright_steps=upright,
         held=m.held | (upright >= HOLD_STEPS),
     )
