@@ -1,17 +1,60 @@
 #!/usr/bin/env bash
-# One device call: install the carried wheels, train and evaluate skills (benchmarks/skills.py),
-# and copy skills.json, the curriculum PNGs and each run dir (tgz, for render/eval here) to $OUT.
-# Usage (GPU machine, repo root, wheels in .wheels/): bash benchmarks/gpu_skills.sh TASK... [--minutes M]
+# Train and evaluate skills on the GPU machine (benchmarks/skills.py) and copy skills.json,
+# the curriculum PNGs and each run dir (tgz, for render/eval here) to $OUT.
+#
+# One call:   bash benchmarks/gpu_skills.sh TASK[=MINUTES]... [skills.py flags]
+# Longer than one call (the device's 10-minute limit), on a machine kept warm:
+#   bash benchmarks/gpu_skills.sh --start TASK...   # install, launch detached, return
+#   bash benchmarks/gpu_skills.sh --wait SECONDS    # follow the log; collect once done
+# Needs the wheels in .wheels/ (bash ../shared/bench/gpu_wheels.sh .wheels) and runs from
+# the repo root.
 set -euo pipefail
 repo=$(pwd)
-python3 -m pip install -q --upgrade --no-index --no-deps --no-compile --target /tmp/site .wheels/*.whl
-python3 -m pip install -q --upgrade --no-index --no-deps --no-build-isolation --target /tmp/site .
-export PYTHONPATH=/tmp/site JAX_COMPILATION_CACHE_DIR=/tmp/jax_cache
-nvidia-smi --query-gpu=name,memory.total --format=csv,noheader
-[ -f benchmarks/results/skills.json ] && cp benchmarks/results/skills.json "$OUT/skills.json"
-# run from outside the repo: the checkout's mjx_skills/ would shadow the installed package
-(cd /tmp && python3 "$repo/benchmarks/skills.py" "$@" --runs-dir /tmp/skills --out "$OUT/skills.json")
-for d in /tmp/skills/*/; do
-  t=$(basename "$d")
-  tar czf "$OUT/run_$t.tgz" -C /tmp/skills "$t"
-done
+log=/tmp/skills.log
+export PYTHONPATH=/tmp/site JAX_COMPILATION_CACHE_DIR=/tmp/jax_cache PYTHONUNBUFFERED=1
+
+install() {
+  python3 -m pip install -q --upgrade --no-index --no-deps --no-compile --target /tmp/site .wheels/*.whl
+  python3 -m pip install -q --upgrade --no-index --no-deps --no-build-isolation --target /tmp/site .
+  nvidia-smi --query-gpu=name,memory.total --format=csv,noheader
+  mkdir -p /tmp/results
+  [ -f benchmarks/results/skills.json ] && cp benchmarks/results/skills.json /tmp/results/
+  return 0
+}
+
+train() {  # run from outside the repo: the checkout's mjx_skills/ would shadow the install
+  (cd /tmp && python3 "$repo/benchmarks/skills.py" "$@" --runs-dir /tmp/skills \
+    --out /tmp/results/skills.json)
+}
+
+collect() {
+  cp /tmp/results/* "$OUT/" 2>/dev/null || true
+  [ -f "$log" ] && cp "$log" "$OUT/"
+  for d in /tmp/skills/*/; do
+    [ -d "$d" ] || continue
+    t=$(basename "$d")
+    tar czf "$OUT/run_$t.tgz" -C /tmp/skills "$t"
+  done
+}
+
+case "${1:-}" in
+  --start)
+    shift
+    install
+    setsid nohup bash -c "$(declare -f train); repo=$repo; train $*; echo DONE \$?" \
+      >"$log" 2>&1 </dev/null &
+    sleep 5 && cat "$log"
+    ;;
+  --wait)
+    end=$((SECONDS + ${2:-540}))
+    while [ $SECONDS -lt $end ] && ! grep -q '^DONE' "$log"; do sleep 10; done
+    grep -v '^\[.*\] it ' "$log" | tail -n 40 || true
+    tail -n 3 "$log"
+    grep -q '^DONE' "$log" && collect
+    ;;
+  *)
+    install
+    train "$@" 2>&1 | tee "$log"
+    collect
+    ;;
+esac

@@ -4,6 +4,7 @@ on a rerun) with each run's curriculum curve as <task>_curriculum.png beside it.
 
     python benchmarks/skills.py backflip barrel_roll            # the default time budgets
     python benchmarks/skills.py running_jump --minutes 15 --seed 1
+    python benchmarks/skills.py backflip running_jump=11   # TASK=MINUTES: that task's budget
 
 Each run stops at its time budget (the issue's targets: flips 5 min, running jump 15,
 double jump and wall backflip 30) or its step budget, with a checkpoint; the run dirs
@@ -45,8 +46,34 @@ def minutes_to_mu_1(rows: list[dict]) -> float | None:
     return None
 
 
-def run_one(task: str, a: argparse.Namespace) -> dict:
-    minutes = a.minutes or MINUTES.get(task, 15.0)
+def parse_task(spec: str) -> tuple[str, float | None]:
+    """`backflip` or `backflip=4.5` (a time budget in minutes for that task)."""
+    task, _, minutes = spec.partition("=")
+    return task, float(minutes) if minutes else None
+
+
+def progress_line(task: str, row: dict) -> str:
+    """One short line per reported iteration: enough to follow a run from a log tail."""
+
+    def num(key: str) -> str:
+        value = row.get(key)
+        return "-" if value is None else f"{value:.2f}"
+
+    extra = " ".join(
+        f"{k.removeprefix('episode/')}={num(k)}"
+        for k in sorted(row)
+        if k.startswith("episode/") and not k.endswith("_max")
+    )
+    return (
+        f"[{task}] it {row['iteration']} {row['env_steps'] / 1e6:.1f}M steps "
+        f"{row['wall_s']:.0f}s {row['steps_per_s'] / 1e3:.0f}k/s mu={row['mu']:.2f} "
+        f"return={num('episode_return')} success={num('success_rate')} {extra}"
+    )
+
+
+def run_one(spec: str, a: argparse.Namespace) -> dict:
+    task, task_minutes = parse_task(spec)
+    minutes = task_minutes or a.minutes or MINUTES.get(task, 15.0)
     config = override(
         PRESETS[a.preset],
         task=task,
@@ -58,7 +85,12 @@ def run_one(task: str, a: argparse.Namespace) -> dict:
     run_dir = a.runs_dir / task
     if run_dir.exists():
         shutil.rmtree(run_dir)
-    train(config, run_dir, say=lambda line: print(f"[{task}] {line}", flush=True))
+
+    def report(row: dict) -> None:
+        if row["iteration"] % max(1, a.report_every) == 0:
+            print(progress_line(task, row), flush=True)
+
+    train(config, run_dir, say=lambda line: print(f"[{task}] {line}", flush=True), reporter=report)
     rows = logs.read_metrics(run_dir)
     ev = evaluate_run(run_dir, mu=1.0, episodes=a.episodes, seed=a.seed)
     spec_value = f"{ev['curriculum_value']:g} {ev['curriculum_unit']}"
@@ -95,13 +127,14 @@ def merge(path: pathlib.Path, entries: list[dict]) -> list[dict]:
 
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("tasks", nargs="+")
+    p.add_argument("tasks", nargs="+", help="TASK or TASK=MINUTES")
     p.add_argument("--minutes", type=float, help="time budget per task (default: per task)")
     p.add_argument("--steps", type=int, default=2_000_000_000, help="step budget per task")
     p.add_argument("--num-envs", type=int, dest="num_envs")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--preset", default="gpu", choices=sorted(PRESETS))
     p.add_argument("--episodes", type=int, default=1000)
+    p.add_argument("--report-every", type=int, default=25, help="iterations between log lines")
     p.add_argument("--runs-dir", type=pathlib.Path, default=pathlib.Path("runs/skills"))
     p.add_argument("--out", type=pathlib.Path, default=RESULTS / "skills.json")
     a = p.parse_args()
