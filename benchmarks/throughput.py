@@ -67,9 +67,9 @@ def raw_physics_steps_per_s(env: Env, num_envs: int, nstep: int, unroll: int = 4
     return num_envs * nstep / dt
 
 
-def train_env_steps_per_s(config, iterations: int) -> tuple[float, float, dict]:
+def train_env_steps_per_s(config, iterations: int, devices=None) -> tuple[float, float, dict]:
     """(env steps/s after the first iteration, seconds to the first iteration, last metrics)."""
-    run = Run.build(config)
+    run = Run.build(config, devices)
     state = run.initial_state()
     jax.block_until_ready(state)
     t0 = time.perf_counter()
