@@ -6,9 +6,7 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
-from mjx_skills.robot import RobotState
-
-TRUNK_HALF_SIZES = (0.125, 0.04, 0.057)  # the trunk collision box of assets/go1.xml
+from mjx_skills.robot import GO1, RobotState
 
 
 def trunk_clearance(robot: RobotState) -> jax.Array:
@@ -16,7 +14,7 @@ def trunk_clearance(robot: RobotState) -> jax.Array:
     w, x, y, z = robot.trunk_quat
     # world-z components of the trunk's body axes (third row of the rotation matrix)
     rz = jnp.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)])
-    return robot.trunk_pos[2] - jnp.sum(jnp.abs(rz) * jnp.asarray(TRUNK_HALF_SIZES))
+    return robot.trunk_pos[2] - jnp.sum(jnp.abs(rz) * jnp.asarray(GO1.trunk_half_sizes))
 
 
 def touching(contacts: jax.Array, which=slice(None)) -> jax.Array:

@@ -29,6 +29,9 @@ class RobotSpec:
     root_joints: tuple[str, ...] = ("root",)  # one free joint, or planar (x, z, pitch)
     trunk_body: str = "trunk"
     trunk_geom: str = "trunk"
+    # the trunk collision box's half sizes (m), as in assets/go1_body.xml (a test checks):
+    # pure functions of the state (clearance, "past the obstacle") need them without a model
+    trunk_half_sizes: tuple[float, float, float] = (0.125, 0.04, 0.057)
     joints: tuple[str, ...] = tuple(f"{leg}_{j}" for leg in LEGS for j in JOINTS_PER_LEG)
     feet: tuple[str, ...] = tuple(f"{leg}_foot" for leg in LEGS)
     calves: tuple[str, ...] = tuple(f"{leg}_calf" for leg in LEGS)

@@ -97,7 +97,7 @@ def terminated(robot: RobotState, p: Params) -> jax.Array:
 
 def standing_on_platform(robot: RobotState, p: Params) -> jax.Array:
     """Trunk over the platform (past its front face), upright, and high above its top."""
-    over = robot.trunk_pos[0] - 0.125 > PLATFORM_X - PLATFORM_HALF[0]
+    over = robot.trunk_pos[0] - GO1_PLANAR.trunk_half_sizes[0] > PLATFORM_X - PLATFORM_HALF[0]
     upright = -robot.gravity[2] > 0.9
     return over & upright & (robot.trunk_pos[2] > p.platform_height + STAND_CLEARANCE)
 

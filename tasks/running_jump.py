@@ -117,7 +117,7 @@ def feet_on_floor(robot: RobotState) -> jax.Array:
 
 def past_obstacle(robot: RobotState) -> jax.Array:
     """The trunk's rear end is beyond the obstacle's far face."""
-    rear = robot.trunk_pos[0] - 0.125  # the trunk box's half length
+    rear = robot.trunk_pos[0] - GO1.trunk_half_sizes[0]
     return rear > OBSTACLE_X + OBSTACLE_HALF_SIZE[0]
 
 

@@ -137,6 +137,16 @@ def test_model_sizes(model):
     assert (model.vis.global_.offwidth, model.vis.global_.offheight) == (640, 480)
 
 
+def test_robot_spec_trunk_box_matches_the_model(model):
+    """posture.trunk_clearance and the tasks' "past the obstacle" use the spec's numbers."""
+    from mjx_skills.robot import GO1, GO1_PLANAR
+
+    trunk = model.geom(GO1.trunk_geom)
+    assert trunk.type[0] == mujoco.mjtGeom.mjGEOM_BOX
+    np.testing.assert_allclose(trunk.size, GO1.trunk_half_sizes)
+    assert GO1_PLANAR.trunk_half_sizes == GO1.trunk_half_sizes  # the same trunk body file
+
+
 def test_actuators_and_joints(model):
     names = tuple(model.actuator(i).name for i in range(model.nu))
     assert names == ACTUATOR_NAMES
