@@ -50,7 +50,7 @@ case "${1:-}" in
     while [ $SECONDS -lt $end ] && ! grep -q '^DONE' "$log"; do sleep 10; done
     grep -v '^\[.*\] it ' "$log" | tail -n 40 || true
     tail -n 3 "$log"
-    grep -q '^DONE' "$log" && collect
+    collect  # what is done so far, also when the job still runs
     ;;
   *)
     install
