@@ -7,7 +7,7 @@
     mjx-skills tasks [--json]
     mjx-skills sweep TASK --obs full,reduced --net small,large [--seeds N] [--steps N]
     mjx-skills plot RUN_OR_SWEEP_DIR... --out FILE.png [--x env_steps|wall_s]
-                    [--y curriculum|return|success]
+                    [--y curriculum|return|success|METRIC] [--log-y]
     mjx-skills render RUN_DIR --out FILE.mp4|.gif [--mu 1.0] [--episodes N] [--sheet FILE.png]
 
 Bad input gets one line on stderr and exit code 2, never a traceback.
@@ -135,7 +135,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("dirs", nargs="+", type=pathlib.Path)
     p.add_argument("--out", type=pathlib.Path, required=True)
     p.add_argument("--x", choices=("env_steps", "wall_s"), default="env_steps")
-    p.add_argument("--y", choices=("curriculum", "return", "success"), default="curriculum")
+    p.add_argument(
+        "--y",
+        default="curriculum",
+        help="curriculum, return, success, or any metrics.jsonl key (e.g. loss/v_loss)",
+    )
+    p.add_argument("--log-y", action="store_true", help="logarithmic y axis")
 
     r = sub.add_parser("render", help="video of a trained policy")
     r.add_argument("run_dir", type=pathlib.Path)
@@ -333,7 +338,7 @@ def cmd_plot(args) -> int:
     if args.out.suffix.lower() not in IMAGE_SUFFIXES:
         raise UsageError(f"--out must end in one of {', '.join(IMAGE_SUFFIXES)}: {args.out}")
     try:
-        lines = plot(args.dirs, args.out, x=args.x, y=args.y)
+        lines = plot(args.dirs, args.out, x=args.x, y=args.y, log_y=args.log_y)
     except (ValueError, KeyError, OSError) as e:
         raise UsageError(str(e).strip("'\"")) from None
     print(f"wrote {args.out} ({lines} line{'s' * (lines != 1)})")

@@ -63,11 +63,14 @@ def group_labels(configs: list[dict]) -> list[str]:
     return labels
 
 
+NAMED_Y = {"return": "episode_return", "success": "eval/success_rate"}
+
+
 def y_value(row: dict, y: str, value_of) -> float | None:
+    """The y of a metrics row: a named axis, or any metrics.jsonl key (`loss/v_loss`)."""
     if y == "curriculum":
         return value_of(row["mu"])
-    key = {"return": "episode_return", "success": "eval/success_rate"}[y]
-    return row.get(key)
+    return row.get(NAMED_Y.get(y, y))
 
 
 def _task(config: dict):
@@ -79,8 +82,6 @@ def curves(dirs: list[pathlib.Path], x: str = "env_steps", y: str = "curriculum"
     """{label: (x grid, mean, min, max, n_seeds)}; runs of one label share a grid."""
     if x not in X_AXES:
         raise ValueError(f"x must be one of {sorted(X_AXES)}, got {x!r}")
-    if y not in Y_AXES:
-        raise ValueError(f"y must be one of {Y_AXES}, got {y!r}")
     groups: dict[str, list[tuple[np.ndarray, np.ndarray]]] = defaultdict(list)
     configs = [json.loads((d / CONFIG).read_text()) for d in dirs]
     for d, config, name in zip(dirs, configs, group_labels(configs), strict=True):
@@ -91,6 +92,11 @@ def curves(dirs: list[pathlib.Path], x: str = "env_steps", y: str = "curriculum"
         xs = np.array([r[x] for r in rows], float)
         ys = np.array([float(y_value(r, y, spec.value)) for r in rows], float)
         groups[name].append((xs, ys))
+    if not groups and y not in Y_AXES:
+        raise ValueError(
+            f"no metric {y!r} in {', '.join(map(str, dirs))}: y is one of {Y_AXES} "
+            "or a key of metrics.jsonl (e.g. loss/v_loss, episode/max_rotation)"
+        )
     out = {}
     for name, runs in groups.items():
         grid = np.linspace(max(xs[0] for xs, _ in runs), min(xs[-1] for xs, _ in runs), 200)
@@ -101,14 +107,18 @@ def curves(dirs: list[pathlib.Path], x: str = "env_steps", y: str = "curriculum"
 
 def y_label(dirs: list[pathlib.Path], y: str) -> str:
     if y != "curriculum":
-        return {"return": "mean episode return", "success": "eval success rate"}[y]
+        return {"return": "mean episode return", "success": "eval success rate"}.get(y, y)
     tasks = [_task(json.loads((d / CONFIG).read_text())) for d in dirs]
     specs = {(t.curriculum.quantity, t.curriculum.unit) for t in tasks}
     return "; ".join(f"{q} ({u})" for q, u in sorted(specs))
 
 
 def plot(
-    paths: list[pathlib.Path], out: pathlib.Path, x: str = "env_steps", y: str = "curriculum"
+    paths: list[pathlib.Path],
+    out: pathlib.Path,
+    x: str = "env_steps",
+    y: str = "curriculum",
+    log_y: bool = False,
 ) -> int:
     """Draw the curves of `paths` to `out` (PNG). Returns the number of lines drawn."""
     import matplotlib
@@ -130,6 +140,8 @@ def plot(
             ax.fill_between(grid, lo, hi, color=f"C{i}", alpha=0.2, linewidth=0)
     ax.set_xlabel(X_AXES[x])
     ax.set_ylabel(y_label(dirs, y))
+    if log_y:
+        ax.set_yscale("log")
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
     fig.tight_layout()

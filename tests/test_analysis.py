@@ -138,6 +138,17 @@ def test_curves_follow_the_metrics(trained):
     assert mean[-1] == pytest.approx(2.5)
 
 
+def test_any_metric_can_be_the_y_axis(trained, tmp_path):
+    """`--y loss/v_loss`: the curve is that key's values, on a log axis if asked."""
+    grid, mean, _, _, _ = plots.curves([trained.rising], y="loss/v_loss")["ro-sn"]
+    rows = read_metrics(trained.rising)
+    assert mean[0] == pytest.approx(rows[0]["loss/v_loss"], rel=1e-5)
+    assert mean[-1] == pytest.approx(rows[-1]["loss/v_loss"], rel=1e-5)
+    out = tmp_path / "v_loss.png"
+    assert plots.plot([trained.run, trained.rising], out, y="loss/v_loss", log_y=True) == 2
+    assert out.stat().st_size > 0
+
+
 def test_label(trained):
     assert plots.label(json.loads((trained.run / CONFIG).read_text())) == "fo-sn"
     assert plots.label({"env": {"obs": "reduced"}, "ppo": {"network": "large"}}) == "ro-ln"
@@ -147,7 +158,7 @@ def test_label(trained):
 def test_bad_axes_raise(trained, tmp_path):
     with pytest.raises(ValueError, match="x must be"):
         plots.curves([trained.run], x="iterations")
-    with pytest.raises(ValueError, match="y must be"):
+    with pytest.raises(ValueError, match="no metric 'loss'"):
         plots.curves([trained.run], y="loss")
     with pytest.raises(ValueError):
         plots.plot([trained.run], tmp_path / "p.png", y="loss")
