@@ -332,7 +332,9 @@ def make_iteration(env: Env, networks, optimizer, cfg: PPOConfig, mesh: Mesh):
             "step_reward": outs.reward.mean(),
         }
         maxima = jax.lax.pmax(episode_maxima(outs, counted), AXIS)
-        metrics = totals | maxima | jax.lax.pmean(means, AXIS)  # totals are already summed
+        # the batch's worst step: an outlier (jittering physics) shows here, not in means
+        worst = {"step_reward_min": jax.lax.pmin(outs.reward.min(), AXIS)}
+        metrics = totals | maxima | worst | jax.lax.pmean(means, AXIS)  # totals: summed
         new_state = TrainState(
             params=params,
             opt_state=opt_state,

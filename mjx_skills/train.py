@@ -178,6 +178,7 @@ def metrics_row(metrics: dict) -> dict:
         "terminated": float(metrics["terminated"]),
         "diverged": float(metrics["diverged"]),
         "step_reward": float(metrics["step_reward"]),
+        "step_reward_min": float(metrics["step_reward_min"]),
         **{f"episode/{k[9:]}": per_episode(k) for k in metrics if k.startswith("stat_sum/")},
         **{k: float(v) for k, v in metrics.items() if "/" in k and not k.startswith("stat_sum/")},
     }

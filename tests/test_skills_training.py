@@ -50,6 +50,7 @@ def test_a_skill_trains_and_logs_its_curriculum(task, tmp_path):
     for k in others:
         assert k in row, k
     assert math.isfinite(row["eval_mu1/return"]) and math.isfinite(row["step_reward"])
+    assert row["step_reward_min"] <= row["step_reward"]  # the batch's worst step
     assert row["diverged"] == 0.0
     assert checkpoint.steps(tmp_path) == [ITERATIONS]
     if task != "wall_backflip":  # one resume (a recompile) is enough
