@@ -7,7 +7,8 @@
 #   bash benchmarks/gpu_skills.sh --start TASK...   # install, launch detached, return
 #   bash benchmarks/gpu_skills.sh --wait SECONDS    # follow the log; collect once done
 # Needs the wheels in .wheels/ (bash ../shared/bench/gpu_wheels.sh .wheels) and runs from
-# the repo root.
+# the repo root. The copy there has no .git: write `git rev-parse --short HEAD > REVISION`
+# here first and carry it with .wheels, so skills.json names the commit it measured.
 set -euo pipefail
 repo=$(pwd)
 log=/tmp/skills.log

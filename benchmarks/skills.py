@@ -18,6 +18,7 @@ import json
 import pathlib
 import shlex
 import shutil
+import subprocess
 import sys
 
 import jax
@@ -115,7 +116,26 @@ def run_one(spec: str, a: argparse.Namespace) -> dict:
         "seed": a.seed,
         "num_envs": config.ppo.num_envs,
         "command": command,
+        "commit": code_revision(),
     }
+
+
+def code_revision() -> str | None:
+    """The commit the measured code is at: git's, or the REVISION file that travels with a
+    copy of the tree that has no .git (the GPU machine; see gpu_skills.sh)."""
+    root = pathlib.Path(__file__).resolve().parent.parent
+    try:
+        done = subprocess.run(
+            ["git", "-C", str(root), "rev-parse", "--short", "HEAD"],
+            capture_output=True,
+            text=True,
+        )
+        if done.returncode == 0:
+            return done.stdout.strip()
+    except OSError:
+        pass
+    revision = root / "REVISION"
+    return revision.read_text().strip() if revision.exists() else None
 
 
 def merge(path: pathlib.Path, entries: list[dict]) -> list[dict]:

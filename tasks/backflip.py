@@ -3,6 +3,7 @@
 Backward is nose-up: a negative angular velocity about the trunk's y (left) axis. The
 paper's terms: reward the pitch rate, penalise rotation about the trunk's long axis and
 joint torque; the termination penalty is phased in by the curriculum (curricula/flip.py).
+Ours adds one for the landing (`upright_after_turn`, see tasks/rotation.py).
 """
 
 from mjx_skills.tasks.rotation import make_rotation_task
@@ -10,11 +11,14 @@ from mjx_skills.tasks.rotation import make_rotation_task
 WEIGHTS = {
     "rotation_rate": 1.0,
     "off_axis_rate_l2": -0.05,
+    "upright_after_turn": 2.0,
     "joint_torque_l2": -2e-4,
 }
 # R_bar: a full turn earns up to 2 pi ~ 6.3 of rotation reward (dt-scaled, paid until the
 # turn is done), a flip with a third of its turn on the ground ~5.2, a tumble over the legs
-# ~3.1 (rotation on the ground pays half). 4.5 asks that most episodes nearly complete a
+# ~3.1 (rotation on the ground pays half, and a tumble earns no upright_after_turn); a flip
+# landed upright adds up to 2 per second on its feet (weight 2: a third of the turn's
+# worth, enough to pull the landing upright). 4.5 asks that most episodes nearly complete a
 # flip before the penalty for a bad landing grows, and no tumble passes it; a step of 0.1
 # adds 1.0 of penalty at a time (max 10), small beside the flip's reward, so a policy that
 # lands most flips keeps passing R_bar.

@@ -9,6 +9,7 @@ from mjx_skills.tasks.rotation import make_rotation_task
 WEIGHTS = {
     "rotation_rate": 1.0,
     "off_axis_rate_l2": -0.1,  # pitch: keeps the roll a roll
+    "upright_after_turn": 2.0,
     "joint_torque_l2": -2e-4,
 }
 # R_bar and step: as the backflip (a rolled-over tumble stays below it; see tasks/backflip.py).

@@ -12,7 +12,16 @@ Reward terms (sign-free; weights in the task file):
   rotation with a foot or calf on the floor pays `GROUND_SHARE` of it (the take-off and
   landing earn, but a tumble over the legs earns half what a flip does);
 - `off_axis_rate_l2`: squared angular velocity about the axis that must stay still (the
-  trunk's long axis for a backflip, the pitch axis for a barrel roll);
+  trunk's long axis for a backflip, the pitch axis for a barrel roll), the rate clipped
+  at `max_rate` like the reward's: every term is bounded, so one env whose physics jitters
+  at a huge (but finite) rate cannot swamp the value targets and, through advantage
+  normalisation, the whole batch's gradient (seen on the GPU: a backflip policy that
+  landed flips collapsed after its value loss jumped 10^4-fold);
+- `upright_after_turn`: once a flip is done (the full turn, `AIRBORNE_TURN` of it in
+  flight, so a tumble that stands up earns none of it), how upright the trunk is (a Gaussian
+  kernel of the tilt), paid every step: the landing the success detector asks for. The
+  termination penalty alone taught the GPU-trained backflip to keep its trunk off the
+  floor, not to stand: it ended its turns pitched ~40 deg back and sitting, 0 % success;
 - `joint_torque_l2`.
 An episode ends when the trunk touches the ground (box-plane clearance from the trunk's
 pose): a flip spun on the back cannot count. Success needs a full turn with at least
@@ -37,6 +46,7 @@ from mjx_skills.task import CONTROL_DT, CurriculumSpec, Task, weighted_reward
 FULL_TURN = 2.0 * math.pi
 AIRBORNE_TURN = math.pi  # a real flip turns most of its 2 pi in flight; a tumble, none of it
 GROUND_SHARE = 0.5  # of the rotation reward, while a foot or calf touches the floor
+UPRIGHT_SIGMA = 0.4  # the upright kernel's width in sin(tilt): 1 upright, 0.5 at 20 deg
 AXES = {"roll": 0, "pitch": 1, "yaw": 2}
 FLOOR_PAIRS = tuple(f"{g}_floor" for g in (*GO1.feet, *GO1.calves))  # scene_acrobatics.xml
 
@@ -73,6 +83,11 @@ def airborne_part(turned: jax.Array, grounded: jax.Array) -> jax.Array:
     return jnp.where(grounded, 0.0, turned)
 
 
+def flipped(m: Memory) -> jax.Array:
+    """A full turn is done, enough of it in flight to be a flip."""
+    return (m.max_rotation >= FULL_TURN) & (m.airborne_rotation >= AIRBORNE_TURN)
+
+
 def make_rotation_task(
     name: str,
     description: str,
@@ -82,7 +97,9 @@ def make_rotation_task(
     weights: dict[str, float],
     threshold: float,
     step: float,
-    episode_length: int = 150,
+    # 2 s: a crouch, ~0.6 s of flight, the landing and `hold_steps` on the feet. 1.5 s was
+    # too short: the GPU-trained backflip finished its turn late in the episode
+    episode_length: int = 200,
     max_rate: float = 15.0,
     hold_steps: int = 50,
 ) -> Task:
@@ -95,12 +112,17 @@ def make_rotation_task(
         return jnp.where(m.rotation < FULL_TURN, rate, 0.0)
 
     def off_axis_rate_l2(robot: RobotState) -> jax.Array:
-        return jnp.square(robot.trunk_ang_vel[still])
+        return jnp.square(jnp.clip(robot.trunk_ang_vel[still], -max_rate, max_rate))
+
+    def upright_after_turn(robot: RobotState, m: Memory) -> jax.Array:
+        upright = jnp.exp(-jnp.sum(jnp.square(robot.gravity[:2])) / UPRIGHT_SIGMA**2)
+        return jnp.where(flipped(m), upright, 0.0)
 
     def reward(robot, action, last_action, p, m):
         terms = {
             "rotation_rate": rotation_rate(robot, m),
             "off_axis_rate_l2": off_axis_rate_l2(robot),
+            "upright_after_turn": upright_after_turn(robot, m),
             "joint_torque_l2": joint_torque_l2(robot),
         }
         return weighted_reward(terms, weights, CONTROL_DT)
@@ -129,8 +151,7 @@ def make_rotation_task(
         )
 
     def success(m: Memory, robot: RobotState, p: Params, terminated: jax.Array) -> jax.Array:
-        flipped = (m.max_rotation >= FULL_TURN) & (m.airborne_rotation >= AIRBORNE_TURN)
-        return (~terminated) & flipped & (m.upright_steps >= hold_steps)
+        return (~terminated) & flipped(m) & (m.upright_steps >= hold_steps)
 
     def command(p: Params) -> jax.Array:
         return jnp.zeros((0,))

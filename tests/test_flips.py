@@ -82,6 +82,36 @@ def test_rolling_sideways_is_penalised_in_backflip():
     assert total < 0.0
 
 
+def test_off_axis_penalty_is_bounded():
+    """A jittering env at a huge (finite) rate costs as much as one at `max_rate`."""
+    _, parts = terms(backflip.TASK, robot(ang_vel=(-100.0, 0.0, 0.0)))
+    assert parts["off_axis_rate_l2"] == pytest.approx(-0.05 * 15.0**2 * DT)
+
+
+def after(rotation_done: float, airborne: float):
+    return backflip.TASK.init_memory().replace(
+        rotation=jnp.float32(rotation_done),
+        max_rotation=jnp.float32(rotation_done),
+        airborne_rotation=jnp.float32(airborne),
+    )
+
+
+def test_upright_after_a_flip_pays_and_tilt_pays_less():
+    flip = after(2 * math.pi + 0.05, 5.0)
+    _, upright = terms(backflip.TASK, robot(contacts=FEET_DOWN), flip)
+    assert upright["upright_after_turn"] == pytest.approx(2.0 * DT)
+    _, tilted = terms(backflip.TASK, robot(q=quat(1, math.radians(40)), contacts=FEET_DOWN), flip)
+    kernel = math.exp(-(math.sin(math.radians(40)) ** 2) / rotation.UPRIGHT_SIGMA**2)
+    assert tilted["upright_after_turn"] == pytest.approx(2.0 * DT * kernel, rel=1e-4)
+    assert kernel < 0.1
+
+
+def test_upright_pays_nothing_before_the_turn_or_after_a_tumble():
+    for memory in (after(math.pi, math.pi), after(2 * math.pi + 0.05, 0.5)):
+        _, parts = terms(backflip.TASK, robot(contacts=FEET_DOWN), memory)
+        assert parts["upright_after_turn"] == 0.0
+
+
 def test_barrel_roll_rewards_roll_and_penalises_pitch():
     _, parts = terms(barrel_roll.TASK, robot(ang_vel=(8.0, 0.0, 0.0)))
     assert parts["rotation_rate"] == pytest.approx(8.0 * DT)
