@@ -3,6 +3,8 @@ whose success is a landing (flips, jumps)."""
 
 from __future__ import annotations
 
+import math
+
 import jax
 import jax.numpy as jnp
 
@@ -21,6 +23,14 @@ def touching(contacts: jax.Array, which=slice(None)) -> jax.Array:
     """Whether any of the task's contact pairs `which` (indices or a slice into
     `RobotState.contacts`) touched in the control step. False when there are none."""
     return jnp.any(contacts[which] > 0.0)
+
+
+def uprightness(robot: RobotState, half_at_deg: float = 20.0) -> jax.Array:
+    """1 with the trunk level, 1/2 at `half_at_deg` of tilt, 0.07 at twice that, ~0 on its
+    side or back: a landing reward with a slope, where `on_feet` is all or nothing. (Of
+    1 - cos(tilt), not of the gravity's x-y part, which is as small upside down.)"""
+    lean = 1.0 + robot.gravity[2]  # 1 - cos(tilt): 0 level, 2 upside down
+    return jnp.exp2(-lean / (1.0 - math.cos(math.radians(half_at_deg))))
 
 
 def on_feet(robot: RobotState, min_up: float = 0.9, min_clearance: float = 0.05) -> jax.Array:

@@ -18,10 +18,11 @@ Reward terms (sign-free; weights in the task file):
   normalisation, the whole batch's gradient (seen on the GPU: a backflip policy that
   landed flips collapsed after its value loss jumped 10^4-fold);
 - `upright_after_turn`: once a flip is done (the full turn, `AIRBORNE_TURN` of it in
-  flight, so a tumble that stands up earns none of it), how upright the trunk is (a Gaussian
-  kernel of the tilt), paid every step: the landing the success detector asks for. The
-  termination penalty alone taught the GPU-trained backflip to keep its trunk off the
-  floor, not to stand: it ended its turns pitched ~40 deg back and sitting, 0 % success;
+  flight, so a tumble that stands up earns none of it), how upright the trunk is (a
+  Gaussian kernel of the tilt, `posture.uprightness`), paid every step: the landing the
+  success detector asks for. With the termination penalty alone, the GPU-trained backflip
+  learned to keep its trunk off the floor, not to stand: its turns overshot 2 pi by
+  ~0.7 rad on average and none ended on its feet (0 % success);
 - `joint_torque_l2`.
 An episode ends when the trunk touches the ground (box-plane clearance from the trunk's
 pose): a flip spun on the back cannot count. Success needs a full turn with at least
@@ -38,7 +39,7 @@ import jax.numpy as jnp
 from flax import struct
 
 from mjx_skills.curricula import flip as curriculum
-from mjx_skills.posture import on_feet, touching, trunk_clearance
+from mjx_skills.posture import on_feet, touching, trunk_clearance, uprightness
 from mjx_skills.rewards import joint_torque_l2
 from mjx_skills.robot import GO1, RobotState
 from mjx_skills.task import CONTROL_DT, CurriculumSpec, Task, weighted_reward
@@ -46,7 +47,6 @@ from mjx_skills.task import CONTROL_DT, CurriculumSpec, Task, weighted_reward
 FULL_TURN = 2.0 * math.pi
 AIRBORNE_TURN = math.pi  # a real flip turns most of its 2 pi in flight; a tumble, none of it
 GROUND_SHARE = 0.5  # of the rotation reward, while a foot or calf touches the floor
-UPRIGHT_SIGMA = 0.4  # the upright kernel's width in sin(tilt): 1 upright, 0.5 at 20 deg
 AXES = {"roll": 0, "pitch": 1, "yaw": 2}
 FLOOR_PAIRS = tuple(f"{g}_floor" for g in (*GO1.feet, *GO1.calves))  # scene_acrobatics.xml
 
@@ -115,8 +115,7 @@ def make_rotation_task(
         return jnp.square(jnp.clip(robot.trunk_ang_vel[still], -max_rate, max_rate))
 
     def upright_after_turn(robot: RobotState, m: Memory) -> jax.Array:
-        upright = jnp.exp(-jnp.sum(jnp.square(robot.gravity[:2])) / UPRIGHT_SIGMA**2)
-        return jnp.where(flipped(m), upright, 0.0)
+        return jnp.where(flipped(m), uprightness(robot), 0.0)
 
     def reward(robot, action, last_action, p, m):
         terms = {

@@ -100,7 +100,7 @@ def place_obstacle(p: Params) -> tuple[jax.Array, jax.Array]:
 
 # Reward terms: sign-free, named <quantity>[_<kernel>].
 def forward_velocity(robot: RobotState) -> jax.Array:
-    return jnp.minimum(robot.trunk_lin_vel[0], MAX_SPEED)
+    return jnp.clip(robot.trunk_lin_vel[0], -MAX_SPEED, MAX_SPEED)  # bounded both ways
 
 
 def trajectory_deviation_l2(robot: RobotState, p: Params) -> jax.Array:

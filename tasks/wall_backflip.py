@@ -8,7 +8,8 @@ terms, sign-free with signed weights below:
 - `run_at_wall`: forward speed (capped) until the first foot touches the wall;
 - `pitch_rate`: backward pitch rate after the wall contact, until a full turn is done
   (half of it while a foot or calf is on the floor: a flip, not a tumble; as the flips);
-- `landing_upright`: 1 per step on the feet after the full turn;
+- `landing_upright`: after the full turn, how upright the trunk is (`posture.uprightness`:
+  1 level, 1/2 at 20 deg; graded, so a landing pitched back learns to level out);
 - `joint_torque_l2`;
 - early termination (the trunk hits the ground, the robot leaves the lane), fixed penalty.
 The assistive force is a wrench on the trunk (lift and a backward pitching torque),
@@ -27,7 +28,7 @@ import jax.numpy as jnp
 from flax import struct
 
 from mjx_skills.curricula import wall_backflip as curriculum
-from mjx_skills.posture import on_feet, touching, trunk_clearance
+from mjx_skills.posture import on_feet, touching, trunk_clearance, uprightness
 from mjx_skills.rewards import joint_torque_l2
 from mjx_skills.robot import GO1, RobotState
 from mjx_skills.task import CONTROL_DT, CurriculumSpec, Task, weighted_reward
@@ -126,7 +127,8 @@ def backward_pitch_rate(robot: RobotState) -> jax.Array:
 
 # Reward terms: sign-free, named <quantity>[_<kernel>].
 def run_at_wall(robot: RobotState, m: Memory) -> jax.Array:
-    return jnp.where(m.touched_wall, 0.0, jnp.minimum(robot.trunk_lin_vel[0], MAX_SPEED))
+    speed = jnp.clip(robot.trunk_lin_vel[0], -MAX_SPEED, MAX_SPEED)
+    return jnp.where(m.touched_wall, 0.0, speed)
 
 
 def pitch_rate(robot: RobotState, m: Memory) -> jax.Array:
@@ -136,7 +138,7 @@ def pitch_rate(robot: RobotState, m: Memory) -> jax.Array:
 
 
 def landing_upright(robot: RobotState, m: Memory) -> jax.Array:
-    return ((m.rotation >= FULL_TURN) & on_feet(robot)).astype(jnp.float32)
+    return jnp.where(m.rotation >= FULL_TURN, uprightness(robot), 0.0)
 
 
 def reward(robot: RobotState, action: jax.Array, last_action: jax.Array, p: Params, m: Memory):

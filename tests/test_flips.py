@@ -101,9 +101,13 @@ def test_upright_after_a_flip_pays_and_tilt_pays_less():
     _, upright = terms(backflip.TASK, robot(contacts=FEET_DOWN), flip)
     assert upright["upright_after_turn"] == pytest.approx(2.0 * DT)
     _, tilted = terms(backflip.TASK, robot(q=quat(1, math.radians(40)), contacts=FEET_DOWN), flip)
-    kernel = math.exp(-(math.sin(math.radians(40)) ** 2) / rotation.UPRIGHT_SIGMA**2)
+    kernel = 2.0 ** (-(1 - math.cos(math.radians(40))) / (1 - math.cos(math.radians(20))))
     assert tilted["upright_after_turn"] == pytest.approx(2.0 * DT * kernel, rel=1e-4)
     assert kernel < 0.1
+    _, half = terms(backflip.TASK, robot(q=quat(0, math.radians(20)), contacts=FEET_DOWN), flip)
+    assert half["upright_after_turn"] == pytest.approx(0.5 * 2.0 * DT, rel=1e-4)
+    _, back = terms(backflip.TASK, robot(q=quat(1, math.pi), contacts=FEET_DOWN), flip)
+    assert back["upright_after_turn"] == pytest.approx(0.0, abs=1e-9)  # upside down
 
 
 def test_upright_pays_nothing_before_the_turn_or_after_a_tumble():

@@ -108,7 +108,7 @@ def test_landing_upright_pays_after_the_turn():
     done = TOUCHED.replace(rotation=jnp.float32(WB.FULL_TURN + 0.1))
     assert parts(robot(), done)["landing_upright"] == pytest.approx(2.0 * DT)
     assert parts(robot(), TOUCHED)["landing_upright"] == 0.0
-    assert parts(robot(pitch=2.5), done)["landing_upright"] == 0.0  # on its back
+    assert parts(robot(pitch=2.5), done)["landing_upright"] == pytest.approx(0.0, abs=1e-7)
 
 
 # --- success on synthetic trajectories ---------------------------------------------------
