@@ -15,14 +15,15 @@ Reward terms (sign-free; weights in the task file):
   trunk's long axis for a backflip, the pitch axis for a barrel roll), the rate clipped
   at `max_rate` like the reward's: every term is bounded, so one env whose physics jitters
   at a huge (but finite) rate cannot swamp the value targets and, through advantage
-  normalisation, the whole batch's gradient (seen on the GPU: a backflip policy that
-  landed flips collapsed after its value loss jumped 10^4-fold);
+  normalisation, the whole batch's gradient (the suspected cause of what the first GPU
+  backflip showed: a policy turning full flips collapsed after its value loss jumped
+  10^4-fold while the mean reward terms stayed flat);
 - `upright_after_turn`: once a flip is done (the full turn, `AIRBORNE_TURN` of it in
   flight, so a tumble that stands up earns none of it), how upright the trunk is (a
-  Gaussian kernel of the tilt, `posture.uprightness`), paid every step: the landing the
-  success detector asks for. With the termination penalty alone, the GPU-trained backflip
-  learned to keep its trunk off the floor, not to stand: its turns overshot 2 pi by
-  ~0.7 rad on average and none ended on its feet (0 % success);
+  kernel of the tilt, `posture.uprightness`: 1 level, 1/2 at 20 deg), paid every step:
+  the landing the success detector asks for. With the termination penalty alone, the
+  GPU-trained backflip learned to keep its trunk off the floor, not to stand: its turns
+  overshot 2 pi by ~0.7 rad on average and none ended on its feet (0 % success);
 - `joint_torque_l2`.
 An episode ends when the trunk touches the ground (box-plane clearance from the trunk's
 pose): a flip spun on the back cannot count. Success needs a full turn with at least
@@ -97,8 +98,9 @@ def make_rotation_task(
     weights: dict[str, float],
     threshold: float,
     step: float,
-    # 2 s: a crouch, ~0.6 s of flight, the landing and `hold_steps` on the feet. 1.5 s was
-    # too short: the GPU-trained backflip finished its turn late in the episode
+    # 2 s: a crouch, ~0.6 s of flight, the landing and `hold_steps` on the feet. 1.5 s left
+    # little room: the GPU-trained backflip turned at ~4.3 rad/s on average over all 150
+    # steps, so its full turn came late
     episode_length: int = 200,
     max_rate: float = 15.0,
     hold_steps: int = 50,
