@@ -16,13 +16,15 @@ from __future__ import annotations
 import argparse
 import json
 import pathlib
-import subprocess
-import sys
 import tempfile
 import time
 
 import jax
-from throughput import train_env_steps_per_s  # benchmarks/ is this script's sys.path[0]
+from throughput import (  # benchmarks/ is this script's sys.path[0]
+    run_child,
+    train_env_steps_per_s,
+    write_result,
+)
 
 from mjx_skills import logs
 from mjx_skills.config import PRESETS, override
@@ -94,15 +96,6 @@ def minutes_to_mu_1(task: str, n: int, minutes: float, envs_per_gpu: int, preset
     }
 
 
-def run_self(args: list[str]) -> dict:
-    """This script with `args` in a fresh process; its last stdout line, parsed."""
-    done = subprocess.run([sys.executable, __file__, *args], capture_output=True, text=True)
-    if done.returncode != 0:
-        tail = (done.stderr.strip().splitlines() or ["?"])[-1][:200]
-        return {"args": args, "error": tail}
-    return json.loads(done.stdout.strip().splitlines()[-1])
-
-
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--task", default="locomotion")
@@ -130,8 +123,9 @@ def main() -> None:
     rows = []
     for n in gpu_counts(jax.local_device_count()):
         rows.append(
-            run_self(
-                [*common, "--task", a.task, "--gpus", str(n), "--iterations", str(a.iterations)]
+            run_child(
+                __file__,
+                [*common, "--task", a.task, "--gpus", str(n), "--iterations", str(a.iterations)],
             )
         )
         print(json.dumps(rows[-1]), flush=True)
@@ -149,11 +143,9 @@ def main() -> None:
     if a.mu_task:
         counts = sorted({1, jax.local_device_count()})
         mu_args = [*common, "--to-mu", "--mu-task", a.mu_task, "--mu-minutes", str(a.mu_minutes)]
-        result["time_to_mu_1"] = [run_self([*mu_args, "--gpus", str(n)]) for n in counts]
+        result["time_to_mu_1"] = [run_child(__file__, [*mu_args, "--gpus", str(n)]) for n in counts]
         result["command"] += f" --mu-task {a.mu_task} --mu-minutes {a.mu_minutes:g}"
-    print(json.dumps(result, indent=1), flush=True)
-    a.out.parent.mkdir(parents=True, exist_ok=True)
-    a.out.write_text(json.dumps(result, indent=1) + "\n")
+    write_result(a.out, result)
 
 
 if __name__ == "__main__":

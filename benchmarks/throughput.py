@@ -119,21 +119,34 @@ def measure(task: str, num_envs: int, iterations: int, raw_steps: int, impl: str
     }
 
 
+def run_child(script: str, args: list[str]) -> dict:
+    """`script` with `args` in a fresh process (its own compile and peak memory): its last
+    stdout line, parsed; a failure (e.g. out of memory) as {"args", "error"}."""
+    done = subprocess.run([sys.executable, script, *args], capture_output=True, text=True)
+    if done.returncode != 0:
+        tail = (done.stderr.strip().splitlines() or ["?"])[-1][:200]
+        return {"args": args, "error": tail}
+    return json.loads(done.stdout.strip().splitlines()[-1])
+
+
+def write_result(out: pathlib.Path, result: dict) -> None:
+    print(json.dumps(result, indent=1), flush=True)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(json.dumps(result, indent=1) + "\n")
+
+
 def grid_rows(a: argparse.Namespace) -> list[dict]:
     """Each (task, size, impl) in a fresh process of this script."""
     rows = []
     for task in a.tasks.split(","):
         for impl in a.impls.split(","):
             for n in (int(x) for x in a.sizes.split(",")):
-                cmd = [sys.executable, __file__, "--row", "--task", task, "--num-envs", str(n)]
-                cmd += ["--impl", impl, "--iterations", str(a.iterations)]
-                cmd += ["--raw-steps", str(a.raw_steps)]
-                done = subprocess.run(cmd, capture_output=True, text=True)
-                if done.returncode != 0:  # e.g. out of memory at the largest size: say so
-                    tail = (done.stderr.strip().splitlines() or ["?"])[-1][:200]
-                    rows.append({"task": task, "impl": impl, "num_envs": n, "error": tail})
-                else:
-                    rows.append(json.loads(done.stdout.strip().splitlines()[-1]))
+                args = ["--row", "--task", task, "--num-envs", str(n), "--impl", impl]
+                args += ["--iterations", str(a.iterations), "--raw-steps", str(a.raw_steps)]
+                row = run_child(__file__, args)
+                if "error" in row:  # e.g. out of memory at the largest size: say so
+                    row = {"task": task, "impl": impl, "num_envs": n, "error": row["error"]}
+                rows.append(row)
                 print(json.dumps(rows[-1]), flush=True)
     return rows
 
@@ -175,9 +188,7 @@ def main() -> None:
     if a.grid:
         result["rows"] = grid_rows(a)
         result["command"] += f" --grid --tasks {a.tasks} --sizes {a.sizes} --impls {a.impls}"
-    print(json.dumps(result, indent=1), flush=True)
-    a.out.parent.mkdir(parents=True, exist_ok=True)
-    a.out.write_text(json.dumps(result, indent=1) + "\n")
+    write_result(a.out, result)
 
 
 if __name__ == "__main__":
