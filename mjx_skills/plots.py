@@ -63,14 +63,18 @@ def group_labels(configs: list[dict]) -> list[str]:
     return labels
 
 
-NAMED_Y = {"return": "episode_return", "success": "eval/success_rate"}
+# named y axes besides "curriculum": (metrics.jsonl key, axis label)
+NAMED_Y = {
+    "return": ("episode_return", "mean episode return"),
+    "success": ("eval/success_rate", "eval success rate"),
+}
 
 
 def y_value(row: dict, y: str, value_of) -> float | None:
     """The y of a metrics row: a named axis, or any metrics.jsonl key (`loss/v_loss`)."""
     if y == "curriculum":
         return value_of(row["mu"])
-    return row.get(NAMED_Y.get(y, y))
+    return row.get(NAMED_Y[y][0] if y in NAMED_Y else y)
 
 
 def _task(config: dict):
@@ -107,7 +111,7 @@ def curves(dirs: list[pathlib.Path], x: str = "env_steps", y: str = "curriculum"
 
 def y_label(dirs: list[pathlib.Path], y: str) -> str:
     if y != "curriculum":
-        return {"return": "mean episode return", "success": "eval success rate"}.get(y, y)
+        return NAMED_Y[y][1] if y in NAMED_Y else y
     tasks = [_task(json.loads((d / CONFIG).read_text())) for d in dirs]
     specs = {(t.curriculum.quantity, t.curriculum.unit) for t in tasks}
     return "; ".join(f"{q} ({u})" for q, u in sorted(specs))

@@ -11,6 +11,12 @@ import jax.numpy as jnp
 from mjx_skills.robot import RobotState
 
 
+def forward_velocity(robot: RobotState, cap: float) -> jax.Array:
+    """The trunk's forward speed, clipped to [-cap, cap]: faster earns no more, and one
+    env whose physics runs away backwards cannot swamp a batch's value targets."""
+    return jnp.clip(robot.trunk_lin_vel[0], -cap, cap)
+
+
 def joint_torque_l2(robot: RobotState) -> jax.Array:
     return jnp.sum(jnp.square(robot.joint_torque))
 

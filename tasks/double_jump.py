@@ -23,7 +23,7 @@ from flax import struct
 
 from mjx_skills.curricula import double_jump as curriculum
 from mjx_skills.posture import touching
-from mjx_skills.rewards import joint_torque_l2
+from mjx_skills.rewards import forward_velocity, joint_torque_l2
 from mjx_skills.robot import GO1_PLANAR, RobotState
 from mjx_skills.task import CONTROL_DT, CurriculumSpec, Task, weighted_reward
 
@@ -80,12 +80,11 @@ def place_boxes(p: Params) -> tuple[jax.Array, jax.Array]:
     return pos, jnp.tile(jnp.asarray([1.0, 0.0, 0.0, 0.0]), (2, 1))
 
 
-def forward_velocity(robot: RobotState) -> jax.Array:
-    return jnp.minimum(robot.trunk_lin_vel[0], MAX_SPEED)
-
-
 def reward(robot: RobotState, action: jax.Array, last_action: jax.Array, p: Params, m: Memory):
-    terms = {"forward_velocity": forward_velocity(robot), "joint_torque_l2": joint_torque_l2(robot)}
+    terms = {
+        "forward_velocity": forward_velocity(robot, MAX_SPEED),
+        "joint_torque_l2": joint_torque_l2(robot),
+    }
     return weighted_reward(terms, WEIGHTS, CONTROL_DT)
 
 

@@ -24,7 +24,7 @@ from flax import struct
 
 from mjx_skills.curricula import running_jump as curriculum
 from mjx_skills.posture import on_feet, touching, trunk_clearance
-from mjx_skills.rewards import joint_torque_l2
+from mjx_skills.rewards import forward_velocity, joint_torque_l2
 from mjx_skills.robot import GO1, RobotState
 from mjx_skills.spline import ClampedSpline
 from mjx_skills.task import CONTROL_DT, CurriculumSpec, Task, weighted_reward
@@ -99,10 +99,6 @@ def place_obstacle(p: Params) -> tuple[jax.Array, jax.Array]:
 
 
 # Reward terms: sign-free, named <quantity>[_<kernel>].
-def forward_velocity(robot: RobotState) -> jax.Array:
-    return jnp.clip(robot.trunk_lin_vel[0], -MAX_SPEED, MAX_SPEED)  # bounded both ways
-
-
 def trajectory_deviation_l2(robot: RobotState, p: Params) -> jax.Array:
     return jnp.square(robot.trunk_pos[2] - guide_height(p.obstacle_height, robot.trunk_pos[0]))
 
@@ -123,7 +119,7 @@ def past_obstacle(robot: RobotState) -> jax.Array:
 
 def reward(robot: RobotState, action: jax.Array, last_action: jax.Array, p: Params, m: Memory):
     terms = {
-        "forward_velocity": forward_velocity(robot),
+        "forward_velocity": forward_velocity(robot, MAX_SPEED),
         "joint_torque_l2": joint_torque_l2(robot),
         "trajectory_deviation_l2": trajectory_deviation_l2(robot, p),
         "obstacle_contact": obstacle_contact(robot),

@@ -29,7 +29,7 @@ from flax import struct
 
 from mjx_skills.curricula import wall_backflip as curriculum
 from mjx_skills.posture import on_feet, touching, trunk_clearance, uprightness
-from mjx_skills.rewards import joint_torque_l2
+from mjx_skills.rewards import forward_velocity, joint_torque_l2
 from mjx_skills.robot import GO1, RobotState
 from mjx_skills.task import CONTROL_DT, CurriculumSpec, Task, weighted_reward
 from mjx_skills.tasks.rotation import (
@@ -127,8 +127,7 @@ def backward_pitch_rate(robot: RobotState) -> jax.Array:
 
 # Reward terms: sign-free, named <quantity>[_<kernel>].
 def run_at_wall(robot: RobotState, m: Memory) -> jax.Array:
-    speed = jnp.clip(robot.trunk_lin_vel[0], -MAX_SPEED, MAX_SPEED)
-    return jnp.where(m.touched_wall, 0.0, speed)
+    return jnp.where(m.touched_wall, 0.0, forward_velocity(robot, MAX_SPEED))
 
 
 def pitch_rate(robot: RobotState, m: Memory) -> jax.Array:
