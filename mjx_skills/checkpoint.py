@@ -113,14 +113,18 @@ def _is_event_loop_noise(unraisable) -> bool:
     return isinstance(exc, RuntimeError) and "Event loop is closed" in str(exc)
 
 
+NEVER_RETRIEVED = ("Task exception was never retrieved", "Future exception was never retrieved")
+
+
 def _is_damaged_read_noise(record: logging.LogRecord) -> bool:
-    """asyncio's 'Task exception was never retrieved' for a tensorstore read of a damaged
-    checkpoint that orbax abandoned (we report the damage ourselves, in one line)."""
+    """asyncio's 'Task (or Future) exception was never retrieved' for a tensorstore read of
+    a damaged checkpoint that orbax abandoned (we report the damage ourselves, in one line).
+    Which of the two asyncio logs depends on timing: CI saw both."""
     exc = record.exc_info[1] if record.exc_info else None
-    text = str(exc) if exc is not None else ""
-    return record.getMessage().startswith("Task exception was never retrieved") and (
-        "DATA_LOSS" in text or "tensorstore_spec" in text
-    )
+    message = record.getMessage()
+    text = message + (str(exc) if exc is not None else "")
+    damaged = "DATA_LOSS" in text or "tensorstore_spec" in text
+    return message.startswith(NEVER_RETRIEVED) and damaged
 
 
 class _DropDamagedReadNoise(logging.Filter):

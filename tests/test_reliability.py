@@ -389,7 +389,7 @@ def test_cli_all_checkpoints_damaged_prints_one_stderr_line(damaged_cli, mode):
 
 
 def test_quiet_hook_drops_only_the_damaged_read_noise():
-    """asyncio logs 'Task exception was never retrieved' when an abandoned tensorstore
+    """asyncio logs 'Task (or Future) exception was never retrieved' when an abandoned tensorstore
     read of a damaged checkpoint is collected, at a moment that depends on the garbage
     collector (CI saw it once); the filter drops that record and nothing else."""
     import logging
@@ -409,6 +409,10 @@ def test_quiet_hook_drops_only_the_damaged_read_noise():
     assert not filters[0].filter(record(lost, noise))
     assert filters[0].filter(record(lost, ValueError("some other failure")))
     assert filters[0].filter(record("Executing <Task> took 0.2 seconds", None))
+    # the same, logged for a bare Future (CI saw this form too)
+    future = "Future exception was never retrieved\nfuture: <Future finished exception=...>"
+    assert not filters[0].filter(record(future, noise))
+    assert filters[0].filter(record(future, ValueError("some other failure")))
 
 
 def _edit_config(run_dir: pathlib.Path, group: str, field: str, value) -> None:
