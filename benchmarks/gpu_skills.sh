@@ -34,7 +34,9 @@ collect() {
   for d in /tmp/skills/*/; do
     [ -d "$d" ] || continue
     t=$(basename "$d")
-    tar czf "$OUT/run_$t.tgz" -C /tmp/skills "$t"
+    # the newest rolling checkpoint and best/ (a file comes back only under 16 MiB)
+    older=$(ls "$d/checkpoints" 2>/dev/null | grep -E '^[0-9]+$' | sort -n | head -n -1 || true)
+    tar czf "$OUT/run_$t.tgz" -C /tmp/skills $(printf -- "--exclude=$t/checkpoints/%s " $older) "$t"
   done
 }
 

@@ -1,6 +1,7 @@
 """Train skills to mu = 1 on this device, evaluate each 1000 episodes at mu = 1, and
 record the results in benchmarks/results/skills.json (--out; one entry per task, replaced
-on a rerun) with each run's curriculum curve as <task>_curriculum.png beside it.
+on a rerun) with each run's curriculum curve as <task>_curriculum.png beside it. Both the
+final checkpoint and the run's best one (see train.py) are evaluated.
 
     python benchmarks/skills.py backflip barrel_roll            # the default time budgets
     python benchmarks/skills.py running_jump --minutes 15 --seed 1
@@ -94,6 +95,8 @@ def run_one(spec: str, a: argparse.Namespace) -> dict:
     train(config, run_dir, say=lambda line: print(f"[{task}] {line}", flush=True), reporter=report)
     rows = logs.read_metrics(run_dir)
     ev = evaluate_run(run_dir, mu=1.0, episodes=a.episodes, seed=a.seed)
+    best = evaluate_run(run_dir, mu=1.0, episodes=a.episodes, seed=a.seed, best=True)
+    best_row = next(r for r in rows if r["iteration"] == best["checkpoint"])
     spec_value = f"{ev['curriculum_value']:g} {ev['curriculum_unit']}"
     if (run_dir / logs.CURVE).exists():
         shutil.copy(run_dir / logs.CURVE, a.out.parent / f"{task}_curriculum.png")
@@ -110,6 +113,14 @@ def run_one(spec: str, a: argparse.Namespace) -> dict:
         "episodes": ev["episodes"],
         "eval_return": round(ev["return"], 3),
         "final_mu": round(rows[-1]["mu"], 4),
+        # the best checkpoint (by evaluation at mu = 1 during training), evaluated the same
+        "best": {
+            "success_rate": round(best["success_rate"], 4),
+            "eval_return": round(best["return"], 3),
+            "iteration": best["checkpoint"],
+            "minutes": round(best_row["wall_s"] / 60.0, 2),
+            "mu": round(best_row["mu"], 4),
+        },
         "minutes_to_mu_1": minutes_to_mu_1(rows),
         "minutes_total": round(rows[-1]["wall_s"] / 60.0, 2),
         "env_steps": rows[-1]["env_steps"],

@@ -5,6 +5,10 @@ state, curriculum state, RNG, iteration) and a JSON record of the run config, so
 continues exactly where the run stopped. Orbax writes each step into a temporary folder
 and renames it when complete, so a crash mid-write leaves the previous checkpoints intact.
 Restoring walks from the newest step back and skips any that cannot be read.
+
+Beside the rolling `checkpoints/` a run keeps `best/`: the one state that scored best on
+the target task (mu = 1) at an evaluation, so a policy that later collapses (RL runs do)
+can still be evaluated and rendered.
 """
 
 from __future__ import annotations
@@ -27,6 +31,7 @@ import orbax.checkpoint as ocp
 from mjx_skills.config import flatten
 
 CHECKPOINT_DIR = "checkpoints"
+BEST_DIR = "best"
 
 
 class CheckpointError(Exception):
@@ -42,31 +47,43 @@ class Restored:
     skipped_steps: list[int]
 
 
-def _manager(run_dir: pathlib.Path, keep: int = 3) -> ocp.CheckpointManager:
+def _manager(
+    run_dir: pathlib.Path, keep: int = 3, folder: str = CHECKPOINT_DIR
+) -> ocp.CheckpointManager:
     options = ocp.CheckpointManagerOptions(
         max_to_keep=keep, create=True, enable_async_checkpointing=False
     )
-    return ocp.CheckpointManager(run_dir.absolute() / CHECKPOINT_DIR, options=options)
+    return ocp.CheckpointManager(run_dir.absolute() / folder, options=options)
 
 
-def steps(run_dir: pathlib.Path) -> list[int]:
-    """Completed checkpoint steps in a run dir, oldest first."""
-    root = pathlib.Path(run_dir) / CHECKPOINT_DIR
+def steps(run_dir: pathlib.Path, folder: str = CHECKPOINT_DIR) -> list[int]:
+    """Completed checkpoint steps in a run dir's `folder`, oldest first."""
+    root = pathlib.Path(run_dir) / folder
     if not root.is_dir():
         return []
     return sorted(int(p.name) for p in root.iterdir() if p.name.isdigit() and p.is_dir())
 
 
-def save(run_dir: pathlib.Path, step: int, state: Any, meta: dict, keep: int = 3) -> None:
-    """Write `state` (fetched to host memory first) and `meta` as checkpoint `step`."""
+def save(
+    run_dir: pathlib.Path,
+    step: int,
+    state: Any,
+    meta: dict,
+    keep: int = 3,
+    folder: str = CHECKPOINT_DIR,
+) -> None:
+    """Write `state` (fetched to host memory first) and `meta` as checkpoint `step` in
+    `folder`, keeping the newest `keep` there."""
     host_state = jax.device_get(state)
     run_dir = pathlib.Path(run_dir)
     with _quiet_absl():
-        _save(run_dir, step, host_state, meta, keep)
+        _save(run_dir, step, host_state, meta, keep, folder)
 
 
-def _save(run_dir: pathlib.Path, step: int, host_state: Any, meta: dict, keep: int) -> None:
-    manager = _manager(run_dir, keep)
+def _save(
+    run_dir: pathlib.Path, step: int, host_state: Any, meta: dict, keep: int, folder: str
+) -> None:
+    manager = _manager(run_dir, keep, folder)
     try:
         manager.save(
             step,
@@ -77,7 +94,7 @@ def _save(run_dir: pathlib.Path, step: int, host_state: Any, meta: dict, keep: i
         )
         manager.wait_until_finished()
     except Exception as e:  # noqa: BLE001  (a full disk reaches us as tensorstore's ValueError)
-        for tmp in (run_dir / CHECKPOINT_DIR).glob(f"{step}.orbax-checkpoint-tmp*"):
+        for tmp in (run_dir / folder).glob(f"{step}.orbax-checkpoint-tmp*"):
             shutil.rmtree(tmp, ignore_errors=True)
         if isinstance(e, OSError):
             raise
@@ -191,8 +208,13 @@ def _reason(e: Exception) -> str:
     return (text.splitlines()[0] if text else type(e).__name__)[:160]
 
 
-def restore_latest(run_dir: pathlib.Path, template: Any, expect: dict | None = None) -> Restored:
-    """Restore the newest readable checkpoint whose meta matches `expect` (a subset).
+def restore_latest(
+    run_dir: pathlib.Path,
+    template: Any,
+    expect: dict | None = None,
+    folder: str = CHECKPOINT_DIR,
+) -> Restored:
+    """Restore the newest readable checkpoint in `folder` whose meta matches `expect`.
 
     `template` is a state of the right structure (host or device arrays). A checkpoint
     whose meta says it belongs to another run raises at once (it is no damage to skip);
@@ -200,16 +222,16 @@ def restore_latest(run_dir: pathlib.Path, template: Any, expect: dict | None = N
     and why when none can be used.
     """
     run_dir = pathlib.Path(run_dir)
-    found = steps(run_dir)
+    found = steps(run_dir, folder)
     if not found:
-        raise CheckpointError(f"no checkpoint in {run_dir / CHECKPOINT_DIR}")
+        raise CheckpointError(f"no checkpoint in {run_dir / folder}")
     template = jax.device_get(template)
     skipped: list[str] = []
     skipped_steps: list[int] = []
     # the manager reads every step's metadata when built: inside the quiet block too
-    with _quiet_restore(), contextlib.closing(_manager(run_dir)) as manager:
+    with _quiet_restore(), contextlib.closing(_manager(run_dir, folder=folder)) as manager:
         for step in reversed(found):
-            where = run_dir / CHECKPOINT_DIR / str(step)
+            where = run_dir / folder / str(step)
             try:
                 meta = _read_meta(manager, step)
             except Exception as e:  # noqa: BLE001  (orbax raises many kinds on bad files)
@@ -229,6 +251,21 @@ def restore_latest(run_dir: pathlib.Path, template: Any, expect: dict | None = N
                 state=state, meta=meta, step=step, skipped=skipped, skipped_steps=skipped_steps
             )
     raise CheckpointError("no readable checkpoint: " + "; ".join(skipped))
+
+
+def latest_meta(run_dir: pathlib.Path, folder: str = CHECKPOINT_DIR) -> dict | None:
+    """The meta of the newest readable checkpoint in `folder` (None: none readable)."""
+    run_dir = pathlib.Path(run_dir)
+    found = steps(run_dir, folder)
+    if not found:
+        return None
+    with _quiet_restore(), contextlib.closing(_manager(run_dir, folder=folder)) as manager:
+        for step in reversed(found):
+            try:
+                return _read_meta(manager, step)
+            except Exception:  # noqa: BLE001, S112  (damaged: try the one before)
+                continue
+    return None
 
 
 def set_aside(run_dir: pathlib.Path, step: int) -> pathlib.Path:

@@ -116,6 +116,7 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--mu", type=_finite_float, default=1.0)
     e.add_argument("--episodes", type=_count(2**16), default=1000)
     e.add_argument("--seed", type=_nonneg_int, default=0)
+    e.add_argument("--best", action="store_true", help="the best checkpoint, not the newest")
 
     k = sub.add_parser("tasks", help="list the tasks")
     k.add_argument("--json", action="store_true", help="machine-readable list")
@@ -151,6 +152,7 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--camera", default="track")
     r.add_argument("--every", type=_count(10_000), default=4, help="render every N-th step")
     r.add_argument("--size", type=_size, default=(320, 240), help="WxH, e.g. 320x240")
+    r.add_argument("--best", action="store_true", help="the best checkpoint, not the newest")
     return parser
 
 
@@ -346,17 +348,20 @@ def cmd_plot(args) -> int:
 
 
 def cmd_eval(args) -> int:
-    from mjx_skills.evaluate import EVAL_FILE, evaluate_run
+    from mjx_skills.evaluate import BEST_EVAL_FILE, EVAL_FILE, evaluate_run
 
     try:
-        r = evaluate_run(args.run_dir, mu=args.mu, episodes=args.episodes, seed=args.seed)
+        r = evaluate_run(
+            args.run_dir, mu=args.mu, episodes=args.episodes, seed=args.seed, best=args.best
+        )
     except ValueError as e:
         raise UsageError(str(e)) from None
     print(
         f"{r['task']} at mu {r['mu']:g} ({r['curriculum_value']:.3g} {r['curriculum_unit']}), "
-        f"checkpoint {r['checkpoint']}: success {r['success_rate']:.1%} over {r['episodes']} "
-        f"episodes, return {r['return']:.3g}, length {r['episode_length']:.0f}; "
-        f"wrote {args.run_dir / EVAL_FILE}"
+        f"{'best ' * args.best}checkpoint {r['checkpoint']}: success {r['success_rate']:.1%} "
+        f"over {r['episodes']} episodes, return {r['return']:.3g}, "
+        f"length {r['episode_length']:.0f}; "
+        f"wrote {args.run_dir / (BEST_EVAL_FILE if args.best else EVAL_FILE)}"
     )
     return 0
 
@@ -376,12 +381,14 @@ def cmd_render(args) -> int:
             every=args.every,
             size=args.size,
             sheet=args.sheet,
+            best=args.best,
         )
     except ValueError as e:
         raise UsageError(str(e)) from None
     wrote = " and ".join(str(p) for p in (args.out, args.sheet) if p is not None)
     print(
-        f"wrote {wrote}: {result['frames']} frames at {result['fps']:g} fps, "
+        f"wrote {wrote}: {'best ' * args.best}checkpoint {result['checkpoint']}, "
+        f"{result['frames']} frames at {result['fps']:g} fps, "
         f"success {sum(result['success'])}/{len(result['success'])}"
     )
     return 0

@@ -1,7 +1,8 @@
 """Evaluate a saved run: many episodes of its deterministic policy at one mu.
 
 The skill results (benchmarks/results/skills.json) come from here: 1000 episodes at
-mu = 1, from the run's newest readable checkpoint, written to `eval.json` in the run dir.
+mu = 1, from the run's newest readable checkpoint (or, `best`, its best one), written to
+`eval.json` (`eval_best.json`) in the run dir.
 """
 
 from __future__ import annotations
@@ -16,25 +17,34 @@ from mjx_skills import checkpoint, ppo
 from mjx_skills.train import Run, load_run_config
 
 EVAL_FILE = "eval.json"
+BEST_EVAL_FILE = "eval_best.json"
 
 
-def load_run(run_dir: pathlib.Path) -> tuple[Run, ppo.TrainState, int]:
-    """The run's config, its newest readable checkpoint (on one device) and its step."""
+def load_run(run_dir: pathlib.Path, best: bool = False) -> tuple[Run, ppo.TrainState, int]:
+    """The run's config, its newest readable checkpoint (`best`: the best one) on one
+    device, and its step."""
     run_dir = pathlib.Path(run_dir)
     config = load_run_config(run_dir)
     run = Run.build(config, devices=jax.local_devices()[:1])
-    restored = checkpoint.restore_latest(run_dir, run.initial_state())
+    folder = checkpoint.BEST_DIR if best else checkpoint.CHECKPOINT_DIR
+    restored = checkpoint.restore_latest(run_dir, run.initial_state(), folder=folder)
     return run, restored.state, restored.step
 
 
 def evaluate_run(
-    run_dir: pathlib.Path, mu: float = 1.0, episodes: int = 1000, seed: int = 0, write: bool = True
+    run_dir: pathlib.Path,
+    mu: float = 1.0,
+    episodes: int = 1000,
+    seed: int = 0,
+    write: bool = True,
+    best: bool = False,
 ) -> dict:
     """Success rate, mean return and length (and the task's episode numbers) over
-    `episodes` episodes at `mu`; also written to RUN_DIR/eval.json when `write`."""
+    `episodes` episodes at `mu` of the newest (`best`: the best) checkpoint; also written
+    to RUN_DIR/eval.json (eval_best.json) when `write`."""
     if not 0.0 <= mu <= 1.0:
         raise ValueError(f"mu must be in [0, 1], got {mu}")
-    run, state, step = load_run(run_dir)
+    run, state, step = load_run(run_dir, best)
     evaluate = ppo.make_evaluator(run.env, run.networks, episodes)
     metrics = evaluate(state.params, state.normalizer, jnp.float32(mu), jax.random.PRNGKey(seed))
     spec = run.env.task.curriculum
@@ -42,6 +52,7 @@ def evaluate_run(
         "task": run.config.task,
         "task_options": dict(run.config.task_options),
         "checkpoint": step,
+        "best": best,
         "env_steps": step * run.config.ppo.env_steps_per_iteration,
         "mu": mu,
         "curriculum_value": float(spec.value(jnp.float32(mu))),
@@ -51,5 +62,6 @@ def evaluate_run(
         **{k: float(v) for k, v in jax.device_get(metrics).items()},
     }
     if write:
-        (pathlib.Path(run_dir) / EVAL_FILE).write_text(json.dumps(result, indent=2) + "\n")
+        name = BEST_EVAL_FILE if best else EVAL_FILE
+        (pathlib.Path(run_dir) / name).write_text(json.dumps(result, indent=2) + "\n")
     return result

@@ -152,14 +152,16 @@ def render_run(
     every: int = 4,
     size: tuple[int, int] = (320, 240),
     sheet: pathlib.Path | None = None,
+    best: bool = False,
 ) -> dict:
-    """Render `episodes` episodes of a run's policy at `mu` to a video and/or a sheet."""
+    """Render `episodes` episodes of a run's policy (newest checkpoint, or `best`) at `mu`
+    to a video and/or a sheet."""
     if not 0.0 <= mu <= 1.0:
         raise ValueError(f"mu must be in [0, 1], got {mu}")
     for p, ok in ((out, VIDEO_SUFFIXES), (sheet, (".png",))):
         if p is not None and pathlib.Path(p).suffix not in ok:
             raise ValueError(f"{p}: expected a {' or '.join(ok)} file")
-    run, state, _ = load_run(run_dir)
+    run, state, step = load_run(run_dir, best)
     qpos, outs = rollout(run, state, mu, episodes)
     spec = run.env.task.curriculum
     value = float(spec.value(mu))
@@ -183,4 +185,4 @@ def render_run(
         pathlib.Path(sheet).parent.mkdir(parents=True, exist_ok=True)
         step = max(1, len(images) // 12)
         Image.fromarray(contact_sheet(images[::step][:12], cols=4)).save(sheet)
-    return {"frames": len(images), "fps": fps, "success": successes}
+    return {"frames": len(images), "fps": fps, "success": successes, "checkpoint": step}

@@ -2,7 +2,8 @@
 
 Everything per step happens inside `ppo.make_iteration`; this module only orchestrates
 between iterations. SIGINT and SIGTERM stop the run at the next iteration boundary with a
-final checkpoint, so Ctrl-C never loses more than the iteration in flight.
+final checkpoint, so Ctrl-C never loses more than the iteration in flight. Each
+evaluation that beats the best score at mu = 1 so far also saves the state to `best/`.
 """
 
 from __future__ import annotations
@@ -11,6 +12,7 @@ import contextlib
 import dataclasses
 import functools
 import json
+import math
 import pathlib
 import shutil
 import signal
@@ -184,6 +186,19 @@ def metrics_row(metrics: dict) -> dict:
     }
 
 
+def target_score(row: dict) -> tuple[float, float] | None:
+    """How good the policy is at the target task: (success rate, return) at mu = 1, from
+    an evaluation row, compared in that order (None: not a number)."""
+    score = (row["eval_mu1/success_rate"], row["eval_mu1/return"])
+    return score if all(math.isfinite(v) for v in score) else None
+
+
+def best_score(run_dir: pathlib.Path) -> tuple[float, float] | None:
+    """The score of the run's best checkpoint (None: it has none)."""
+    meta = checkpoint.latest_meta(run_dir, checkpoint.BEST_DIR)
+    return tuple(meta["score"]) if meta and "score" in meta else None
+
+
 def train(
     config: TrainConfig,
     run_dir: pathlib.Path,
@@ -223,12 +238,22 @@ def train(
     t_start = last_save = time.perf_counter()
     row: dict = {}
 
-    def save(it: int, wall_s: float) -> None:
+    best = best_score(run_dir) if resume else None
+
+    def save(it: int, wall_s: float, best_of: tuple[float, float] | None = None) -> None:
+        """A rolling checkpoint, or (`best_of`: its score) the new best one."""
         progress = {"iteration": it, "env_steps": it * batch, "wall_s": wall_s}
         meta = run.checkpoint_identity() | progress
         try:
-            checkpoint.save(run_dir, it, state, meta, keep=config.keep_checkpoints)
-            logs.plot_curriculum(run_dir, spec.quantity, spec.unit)
+            if best_of is None:
+                checkpoint.save(run_dir, it, state, meta, keep=config.keep_checkpoints)
+                logs.plot_curriculum(run_dir, spec.quantity, spec.unit)
+            else:
+                old = run_dir / checkpoint.BEST_DIR / str(it)
+                if old.exists():  # from a run killed after it (the resume passed it again)
+                    shutil.rmtree(old)
+                meta |= {"score": list(best_of), "mu": row["mu"]}
+                checkpoint.save(run_dir, it, state, meta, keep=1, folder=checkpoint.BEST_DIR)
         except OSError as e:  # disk full, read-only, removed: keep what was saved before
             saved = checkpoint.steps(run_dir)
             last = f"the last good checkpoint is {saved[-1]}" if saved else "no checkpoint saved"
@@ -268,9 +293,14 @@ def train(
                 last = (
                     it == total or stop or out_of_time or (stop_after and it - start >= stop_after)
                 )
+                score = None
                 if (config.eval_every and it % config.eval_every == 0) or last:
                     row |= run.eval_row(state)
+                    score = target_score(row)
                 log.write(row)
+                if score is not None and (best is None or score > best):
+                    save(it, row["wall_s"], best_of=score)
+                    best = score
                 if reporter:
                     reporter(row | {"total_iterations": total})
                 minutes = (time.perf_counter() - last_save) / 60.0

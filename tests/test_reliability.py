@@ -728,7 +728,7 @@ RENDER = Grammar(
         "--every": _pick(["4", "50", HUGE], ["0"] + BAD_INT),
         "--size": _pick(["320x240", "16x16"], ["15x15", "4097x16", "abc", "10x", "-16x16"]),
     },
-    flags=_mostly([], [["--bogus"]]),
+    flags=_mostly([], [["--bogus"], ["--best"]]),
 )
 
 

@@ -528,3 +528,50 @@ def test_sigterm_saves_and_resume_continues(tmp_path):
     rows = logs.read_metrics(run_dir)
     assert [r["iteration"] for r in rows] == list(range(1, stopped + 3))
     assert checkpoint.steps(run_dir)[-1] == stopped + 2
+
+
+def _scripted_evals(monkeypatch, scores: dict[int, tuple[float, float]]) -> None:
+    """Run.eval_row returns these (success rate, return) at mu = 1 by iteration."""
+
+    def eval_row(self, state):
+        success, ret = scores[int(state.iteration)]
+        m = {"success_rate": success, "return": ret, "episode_length": 1.0}
+        return {f"{p}/{k}": v for p in ("eval", "eval_mu1") for k, v in m.items()}
+
+    monkeypatch.setattr(Run, "eval_row", eval_row)
+
+
+def test_best_checkpoint_is_the_highest_target_score_and_survives_resume(
+    cfg, template, monkeypatch, tmp_path, capsys
+):
+    # success first, then return; a NaN score is never best; a resume remembers the best
+    scores = {1: (0.0, 1.0), 2: (0.0, 3.0), 3: (0.5, -2.0), 4: (0.25, 50.0)}
+    scores |= {5: (0.5, -3.0), 6: (float("nan"), 99.0)}
+    _scripted_evals(monkeypatch, scores)
+    every = dataclasses.replace(cfg, eval_every=1)
+    run_dir = tmp_path / "run"
+    train(every, run_dir, stop_after=4, say=quiet)
+    assert checkpoint.steps(run_dir, checkpoint.BEST_DIR) == [3]
+    train(every, run_dir, resume=True, say=quiet)
+    assert checkpoint.steps(run_dir, checkpoint.BEST_DIR) == [3]
+    best = checkpoint.restore_latest(run_dir, template, folder=checkpoint.BEST_DIR)
+    assert best.meta["score"] == [0.5, -2.0] and int(best.state.iteration) == 3
+    assert checkpoint.steps(run_dir) == [2, 4, 6]  # the rolling ones are untouched
+
+    scores[5] = (0.5, -1.0)  # the same run again, now beaten at 5 after the resume
+    again = tmp_path / "again"
+    train(every, again, stop_after=4, say=quiet)
+    train(every, again, resume=True, say=quiet)
+    assert checkpoint.steps(again, checkpoint.BEST_DIR) == [5]
+
+    from mjx_skills.cli import main
+
+    monkeypatch.undo()  # real evaluations from here
+    assert main(["eval", str(again), "--best", "--episodes", "4"]) == 0
+    assert "best checkpoint 5: success" in capsys.readouterr().out
+    result = json.loads((again / "eval_best.json").read_text())
+    assert result["checkpoint"] == 5 and result["best"] is True
+    shutil.rmtree(again / checkpoint.BEST_DIR)
+    assert main(["eval", str(again), "--best", "--episodes", "4"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "no checkpoint in" in err and "best" in err
