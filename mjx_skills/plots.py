@@ -109,6 +109,41 @@ def curves(dirs: list[pathlib.Path], x: str = "env_steps", y: str = "curriculum"
     return out
 
 
+FRACTIONS = (0.25, 0.5, 1.0)  # of the curriculum (mu): the paper's Fig. 7 milestones
+
+
+def steps_to(rows: list[dict], fraction: float) -> int | None:
+    """env_steps of the first metrics row whose mu reached `fraction` (None: never)."""
+    for r in rows:
+        if r.get("mu") is not None and r["mu"] >= fraction - 1e-6:
+            return int(r["env_steps"])
+    return None
+
+
+def steps_to_table(dirs: list[pathlib.Path], fractions=FRACTIONS) -> dict[str, dict]:
+    """Per label (runs that differ only by seed): each run's env steps to reach each
+    fraction of the curriculum, and the mean over the runs that got there (with how many
+    did: a mean over the lucky seeds alone would flatter a variant)."""
+    configs = [json.loads((d / CONFIG).read_text()) for d in dirs]
+    groups: dict[str, dict] = defaultdict(lambda: {"runs": {}})
+    for d, config, name in zip(dirs, configs, group_labels(configs), strict=True):
+        rows = read_metrics(d)
+        groups[name]["runs"][f"{d.parent.name}/{d.name}"] = {
+            "seed": config["seed"],
+            "final_mu": rows[-1]["mu"] if rows else None,
+            "env_steps": rows[-1]["env_steps"] if rows else 0,
+            "steps_to": {f"{f:g}": steps_to(rows, f) for f in fractions},
+        }
+    for group in groups.values():
+        runs = list(group["runs"].values())
+        group["mean_steps_to"], group["reached"] = {}, {}
+        for f in fractions:
+            hit = [r["steps_to"][f"{f:g}"] for r in runs if r["steps_to"][f"{f:g}"] is not None]
+            group["mean_steps_to"][f"{f:g}"] = round(sum(hit) / len(hit)) if hit else None
+            group["reached"][f"{f:g}"] = f"{len(hit)}/{len(runs)}"
+    return dict(sorted(groups.items()))
+
+
 def y_label(dirs: list[pathlib.Path], y: str) -> str:
     if y != "curriculum":
         return NAMED_Y[y][1] if y in NAMED_Y else y

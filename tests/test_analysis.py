@@ -149,6 +149,19 @@ def test_any_metric_can_be_the_y_axis(trained, tmp_path):
     assert out.stat().st_size > 0
 
 
+def test_steps_to_table_per_label_and_run(trained):
+    table = plots.steps_to_table([trained.rising, trained.sweep / "fo-sn-seed0", trained.run])
+    assert sorted(table) == ["fo-sn", "ro-sn"]
+    rising = table["ro-sn"]
+    assert rising["mean_steps_to"] == {"0.25": 256, "0.5": 512, "1": 1024}
+    assert rising["reached"] == {"0.25": "1/1", "0.5": "1/1", "1": "1/1"}
+    (only,) = rising["runs"].values()
+    assert only["final_mu"] == 1.0 and only["seed"] == 2
+    fo = table["fo-sn"]  # the tiny runs never leave mu = 0
+    assert len(fo["runs"]) == 2 and fo["reached"]["0.25"] == "0/2"
+    assert fo["mean_steps_to"] == {"0.25": None, "0.5": None, "1": None}
+
+
 def test_label(trained):
     assert plots.label(json.loads((trained.run / CONFIG).read_text())) == "fo-sn"
     assert plots.label({"env": {"obs": "reduced"}, "ppo": {"network": "large"}}) == "ro-ln"
