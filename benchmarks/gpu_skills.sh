@@ -1,8 +1,11 @@
 #!/usr/bin/env bash
 # Train and evaluate skills on the GPU machine (benchmarks/skills.py) and copy skills.json,
-# the curriculum PNGs and each run dir (tgz, for render/eval here) to $OUT.
+# the curriculum PNGs and each run dir (tgz, for render/eval here) to $OUT. With `fig7`
+# first, run the Fig. 7 study instead (benchmarks/fig7.py; its sweep comes back without
+# checkpoints).
 #
 # One call:   bash benchmarks/gpu_skills.sh TASK[=MINUTES]... [skills.py flags]
+#             bash benchmarks/gpu_skills.sh fig7 [fig7.py flags]
 # Longer than one call (the device's 10-minute limit), on a machine kept warm:
 #   bash benchmarks/gpu_skills.sh --start TASK...   # install, launch detached, return
 #   bash benchmarks/gpu_skills.sh --wait SECONDS    # follow the log; collect once done
@@ -24,8 +27,14 @@ install() {
 }
 
 train() {  # run from outside the repo: the checkout's mjx_skills/ would shadow the install
-  (cd /tmp && python3 "$repo/benchmarks/skills.py" "$@" --runs-dir /tmp/skills \
-    --out /tmp/results/skills.json)
+  if [ "${1:-}" = fig7 ]; then
+    shift
+    (cd /tmp && python3 "$repo/benchmarks/fig7.py" "$@" --sweep-dir /tmp/skills/fig7 \
+      --out-dir /tmp/results)
+  else
+    (cd /tmp && python3 "$repo/benchmarks/skills.py" "$@" --runs-dir /tmp/skills \
+      --out /tmp/results/skills.json)
+  fi
 }
 
 collect() {
@@ -34,6 +43,10 @@ collect() {
   for d in /tmp/skills/*/; do
     [ -d "$d" ] || continue
     t=$(basename "$d")
+    if [ -f "$d/sweep.json" ]; then  # a study: its metrics, not its checkpoints
+      tar czf "$OUT/sweep_$t.tgz" -C /tmp/skills --exclude=checkpoints --exclude=best "$t"
+      continue
+    fi
     # the newest rolling checkpoint and best/ (a file comes back only under 16 MiB)
     older=$(ls "$d/checkpoints" 2>/dev/null | grep -E '^[0-9]+$' | sort -n | head -n -1 || true)
     tar czf "$OUT/run_$t.tgz" -C /tmp/skills $(printf -- "--exclude=$t/checkpoints/%s " $older) "$t"

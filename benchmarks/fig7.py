@@ -1,0 +1,84 @@
+"""The paper's Fig. 7 study on this device: full vs reduced observation x small vs large
+network, several seeds, one budget each; the curves and the env steps each variant needed
+to reach 25 / 50 / 100 % of the curriculum.
+
+    python benchmarks/fig7.py                                 # running_jump, 2 seeds
+    python benchmarks/fig7.py --steps 100000000 --max-minutes 3 --seeds 2
+
+Every run gets the same env-step budget (the paper's x axis); `--max-minutes` also caps
+each run's wall time (the large network is slower per step), and a run that stopped there
+says so in the table (`capped`). Writes benchmarks/results/fig7_<task>.json and
+fig7_<task>.png; the runs stay under --sweep-dir (a sweep dir: `mjx-skills plot` and
+notebooks/curriculum_curves.ipynb read it; running the same command again continues it).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import pathlib
+import shlex
+import sys
+import time
+
+import jax
+
+from mjx_skills.config import PRESETS, override
+from mjx_skills.plots import plot, run_dirs, steps_to_table
+from mjx_skills.sweep import cells, run_sweep
+
+RESULTS = pathlib.Path(__file__).parent / "results"
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--task", default="running_jump")
+    p.add_argument("--seeds", type=int, default=2)
+    p.add_argument("--steps", type=int, default=150_000_000, help="env steps per run")
+    p.add_argument("--max-minutes", type=float, default=0.0, help="wall cap per run (0: none)")
+    p.add_argument("--preset", default="gpu", choices=sorted(PRESETS))
+    p.add_argument("--num-envs", type=int, dest="num_envs")
+    p.add_argument("--sweep-dir", type=pathlib.Path, default=pathlib.Path("runs/fig7"))
+    p.add_argument("--out-dir", type=pathlib.Path, default=RESULTS)
+    a = p.parse_args()
+
+    base = override(
+        PRESETS[a.preset],
+        task=a.task,
+        total_steps=a.steps,
+        max_minutes=a.max_minutes,
+        **{"ppo.num_envs": a.num_envs},
+    )
+    grid = cells(["full", "reduced"], ["small", "large"], a.seeds)
+    t0 = time.perf_counter()
+    run_sweep(base, a.sweep_dir, grid, say=lambda line: print(line, flush=True))
+    minutes = (time.perf_counter() - t0) / 60.0
+
+    a.out_dir.mkdir(parents=True, exist_ok=True)
+    figure = a.out_dir / f"fig7_{a.task}.png"
+    plot([a.sweep_dir], figure)
+    table = steps_to_table(run_dirs([a.sweep_dir]))
+    for group in table.values():
+        for run in group["runs"].values():
+            run["capped"] = run["env_steps"] < a.steps
+    result = {
+        "task": a.task,
+        "device": jax.devices()[0].device_kind,
+        "num_envs": base.ppo.num_envs,
+        "steps_per_run": a.steps,
+        "max_minutes_per_run": a.max_minutes,
+        "seeds": a.seeds,
+        "minutes_total": round(minutes, 2),
+        "variants": table,
+        "figure": figure.name,
+        "command": shlex.join(["python", "benchmarks/fig7.py", *sys.argv[1:]]),
+    }
+    out = a.out_dir / f"fig7_{a.task}.json"
+    out.write_text(json.dumps(result, indent=2) + "\n")
+    for name, group in table.items():
+        print(name, group["mean_steps_to"], group["reached"], flush=True)
+    print(f"wrote {out} and {figure}")
+
+
+if __name__ == "__main__":
+    main()
