@@ -124,6 +124,7 @@ def steps_to_table(dirs: list[pathlib.Path], fractions=FRACTIONS) -> dict[str, d
     """Per label (runs that differ only by seed): each run's env steps to reach each
     fraction of the curriculum, and the mean over the runs that got there (with how many
     did: a mean over the lucky seeds alone would flatter a variant)."""
+    keys = {f: f"{f:g}" for f in fractions}  # JSON keys: "0.25", "0.5", "1"
     configs = [json.loads((d / CONFIG).read_text()) for d in dirs]
     groups: dict[str, dict] = defaultdict(lambda: {"runs": {}})
     for d, config, name in zip(dirs, configs, group_labels(configs), strict=True):
@@ -132,15 +133,15 @@ def steps_to_table(dirs: list[pathlib.Path], fractions=FRACTIONS) -> dict[str, d
             "seed": config["seed"],
             "final_mu": rows[-1]["mu"] if rows else None,
             "env_steps": rows[-1]["env_steps"] if rows else 0,
-            "steps_to": {f"{f:g}": steps_to(rows, f) for f in fractions},
+            "steps_to": {k: steps_to(rows, f) for f, k in keys.items()},
         }
     for group in groups.values():
         runs = list(group["runs"].values())
         group["mean_steps_to"], group["reached"] = {}, {}
-        for f in fractions:
-            hit = [r["steps_to"][f"{f:g}"] for r in runs if r["steps_to"][f"{f:g}"] is not None]
-            group["mean_steps_to"][f"{f:g}"] = round(sum(hit) / len(hit)) if hit else None
-            group["reached"][f"{f:g}"] = f"{len(hit)}/{len(runs)}"
+        for k in keys.values():
+            hit = [r["steps_to"][k] for r in runs if r["steps_to"][k] is not None]
+            group["mean_steps_to"][k] = round(sum(hit) / len(hit)) if hit else None
+            group["reached"][k] = f"{len(hit)}/{len(runs)}"
     return dict(sorted(groups.items()))
 
 
