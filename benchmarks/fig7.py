@@ -22,6 +22,7 @@ import sys
 import time
 
 import jax
+from skills import code_revision  # benchmarks/ is this script's sys.path[0]
 
 from mjx_skills.config import PRESETS, override
 from mjx_skills.plots import plot, run_dirs, steps_to_table
@@ -72,6 +73,7 @@ def main() -> None:
         "variants": table,
         "figure": figure.name,
         "command": shlex.join(["python", "benchmarks/fig7.py", *sys.argv[1:]]),
+        "commit": code_revision(),
     }
     out = a.out_dir / f"fig7_{a.task}.json"
     out.write_text(json.dumps(result, indent=2) + "\n")

@@ -348,7 +348,7 @@ def cmd_plot(args) -> int:
 
 
 def cmd_eval(args) -> int:
-    from mjx_skills.evaluate import BEST_EVAL_FILE, EVAL_FILE, evaluate_run
+    from mjx_skills.evaluate import eval_path, evaluate_run
 
     try:
         r = evaluate_run(
@@ -361,7 +361,7 @@ def cmd_eval(args) -> int:
         f"{'best ' * args.best}checkpoint {r['checkpoint']}: success {r['success_rate']:.1%} "
         f"over {r['episodes']} episodes, return {r['return']:.3g}, "
         f"length {r['episode_length']:.0f}; "
-        f"wrote {args.run_dir / (BEST_EVAL_FILE if args.best else EVAL_FILE)}"
+        f"wrote {eval_path(args.run_dir, args.best)}"
     )
     return 0
 

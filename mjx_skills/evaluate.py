@@ -20,6 +20,11 @@ EVAL_FILE = "eval.json"
 BEST_EVAL_FILE = "eval_best.json"
 
 
+def eval_path(run_dir: pathlib.Path, best: bool = False) -> pathlib.Path:
+    """Where `evaluate_run` writes its result for the newest (or the best) checkpoint."""
+    return pathlib.Path(run_dir) / (BEST_EVAL_FILE if best else EVAL_FILE)
+
+
 def load_run(run_dir: pathlib.Path, best: bool = False) -> tuple[Run, ppo.TrainState, int]:
     """The run's config, its newest readable checkpoint (`best`: the best one) on one
     device, and its step."""
@@ -62,6 +67,5 @@ def evaluate_run(
         **{k: float(v) for k, v in jax.device_get(metrics).items()},
     }
     if write:
-        name = BEST_EVAL_FILE if best else EVAL_FILE
-        (pathlib.Path(run_dir) / name).write_text(json.dumps(result, indent=2) + "\n")
+        eval_path(run_dir, best).write_text(json.dumps(result, indent=2) + "\n")
     return result

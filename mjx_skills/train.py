@@ -238,21 +238,22 @@ def train(
     t_start = last_save = time.perf_counter()
     row: dict = {}
 
-    best = best_score(run_dir) if resume else None
+    best_so_far = best_score(run_dir) if resume else None
 
-    def save(it: int, wall_s: float, best_of: tuple[float, float] | None = None) -> None:
-        """A rolling checkpoint, or (`best_of`: its score) the new best one."""
+    def save(it: int, wall_s: float, best: dict | None = None) -> None:
+        """A rolling checkpoint, or (`best`: its score and mu, kept in the meta) the new
+        best one."""
         progress = {"iteration": it, "env_steps": it * batch, "wall_s": wall_s}
         meta = run.checkpoint_identity() | progress
         try:
-            if best_of is None:
+            if best is None:
                 checkpoint.save(run_dir, it, state, meta, keep=config.keep_checkpoints)
                 logs.plot_curriculum(run_dir, spec.quantity, spec.unit)
             else:
                 old = run_dir / checkpoint.BEST_DIR / str(it)
                 if old.exists():  # from a run killed after it (the resume passed it again)
                     shutil.rmtree(old)
-                meta |= {"score": list(best_of), "mu": row["mu"]}
+                meta |= best
                 checkpoint.save(run_dir, it, state, meta, keep=1, folder=checkpoint.BEST_DIR)
         except OSError as e:  # disk full, read-only, removed: keep what was saved before
             saved = checkpoint.steps(run_dir)
@@ -298,9 +299,9 @@ def train(
                     row |= run.eval_row(state)
                     score = target_score(row)
                 log.write(row)
-                if score is not None and (best is None or score > best):
-                    save(it, row["wall_s"], best_of=score)
-                    best = score
+                if score is not None and (best_so_far is None or score > best_so_far):
+                    save(it, row["wall_s"], best={"score": list(score), "mu": row["mu"]})
+                    best_so_far = score
                 if reporter:
                     reporter(row | {"total_iterations": total})
                 minutes = (time.perf_counter() - last_save) / 60.0
