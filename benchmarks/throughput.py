@@ -44,9 +44,11 @@ def raw_physics_steps_per_s(env: Env, num_envs: int, nstep: int, unroll: int = 4
     m, idx = env.mj_model, env.index
     home_q, home_ctrl = jnp.asarray(idx.home_qpos), jnp.asarray(idx.home_ctrl)
 
+    template = env.data_template(num_envs)  # impl="warp" sizes its contacts by the batch
+
     def init(key):
         k1, k2 = jax.random.split(key)
-        d = mjx.make_data(env.model)
+        d = template
         ctrl = home_ctrl + 0.3 * jax.random.normal(k1, home_ctrl.shape)
         return d.replace(qpos=home_q, ctrl=ctrl, qvel=0.01 * jax.random.normal(k2, (m.nv,)))
 

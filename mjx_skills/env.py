@@ -1,7 +1,8 @@
 """The physics env: one MJX quadruped with a task plugged in, pure `reset` and `step`.
 
-`reset` and `step` act on one env; the trainer `vmap`s them and scans over time with the
-batch axis inside the scan (the layout that runs at the physics ceiling). Physics runs at
+`reset` and `step` act on one env; `reset_batch` and `step_batch` are their `vmap`s, which
+the trainer scans over time with the batch axis inside the scan (the layout that runs at
+the physics ceiling). Physics runs at
 400 Hz, the policy at 100 Hz: each control step is `substeps` MJX steps.
 
 An action is an offset from the home pose, scaled and clipped to the joint ranges, then
@@ -21,6 +22,12 @@ computed from the last control step's contacts (the wall backflip's help).
 The env state keeps only the physics state that `mjx.step` needs (qpos, qvel, warm
 start, mocap poses), not a whole `mjx.Data`: a small scan carry and a small checkpoint,
 and everything else is recomputed by the next step's forward pass anyway.
+
+Both MJX implementations run here. impl="jax" works per env under any vmap. impl="warp"
+(MuJoCo Warp kernels; needs warp-lang and mujoco-warp) steps every world of a batch in one
+kernel call, and its contact buffer is shared by the batch (each contact names its world),
+so it runs through `reset_batch`/`step_batch` only: they know the batch size (the contact
+budget scales with it) and name the vmap axis (a world finds its own contacts by index).
 """
 
 from __future__ import annotations
@@ -46,6 +53,8 @@ from mjx_skills.robot import RobotIndex, RobotSpec, RobotState, robot_state
 from mjx_skills.task import CONTROL_DT, Memory, Params, Task
 
 OBS_VARIANTS = ("full", "reduced")
+IMPLS = ("jax", "warp")
+ENV_AXIS = "envs"  # the vmap axis of `reset_batch`/`step_batch`: a world's index in its batch
 
 
 @dataclasses.dataclass(frozen=True)
@@ -68,8 +77,8 @@ class EnvConfig:
             raise ValueError(f"obs must be one of {OBS_VARIANTS}, got {self.obs!r}")
         if not self.action_scale > 0.0:
             raise ValueError(f"action scale must be > 0, got {self.action_scale}")
-        if self.impl not in ("jax", "warp"):
-            raise ValueError(f"impl must be 'jax' or 'warp', got {self.impl!r}")
+        if self.impl not in IMPLS:
+            raise ValueError(f"impl must be one of {IMPLS}, got {self.impl!r}")
 
 
 # --- low-pass filter -------------------------------------------------------------------
@@ -212,16 +221,57 @@ def contact_pair_geoms(model: mujoco.MjModel, names: tuple[str, ...]) -> np.ndar
 
 
 def touching(data: mjx.Data, pair_geoms: np.ndarray) -> jax.Array:
-    """[n] bool: which of the pairs (geom ids [n, 2]) are in contact (distance < 0).
+    """[n] bool: which of the pairs (geom ids [n, 2]) are in contact (distance < 0), for
+    one impl="jax" world.
 
     MJX keeps a fixed-size contact array per model; each slot names its two geoms (in
     either order) and is active when its distance is negative.
     """
     contact = data._impl.contact  # MJX (impl=jax) keeps the contacts in its private part
-    a, b = contact.geom[:, 0], contact.geom[:, 1]
+    return jnp.any(_same_pair(contact.geom, pair_geoms) & (contact.dist < 0.0)[None], axis=1)
+
+
+def touching_warp(data: mjx.Data, pair_geoms: np.ndarray, nworld: int) -> jax.Array:
+    """[n] bool: as `touching`, for this world of an impl="warp" batch of `nworld`.
+
+    Warp's contacts are one list for the whole batch (its first `nacon` slots are live,
+    each with its world id), unbatched even inside the vmap. So the [nworld, n] table is
+    built once per batch, a scatter over the list, and each world reads its row by its
+    index on the vmap axis: linear in the contacts, where matching every world against
+    the whole list would be quadratic in the batch.
+    """
+    impl = data._impl
+    live = (jnp.arange(impl.contact__dist.shape[0]) < impl.nacon[0]) & (impl.contact__dist < 0.0)
+    hit = _same_pair(impl.contact__geom, pair_geoms) & live[None]  # [n, nacon]
+    world = jnp.clip(impl.contact__worldid, 0, nworld - 1)
+    table = jnp.zeros((nworld, len(pair_geoms)), bool).at[world].max(hit.T)
+    return table[jax.lax.axis_index(ENV_AXIS)]
+
+
+def _same_pair(geom: jax.Array, pair_geoms: np.ndarray) -> jax.Array:
+    """[n, ncon] bool: contact slot j (geoms [ncon, 2]) is pair i, in either order."""
+    a, b = geom[:, 0], geom[:, 1]
     g1, g2 = pair_geoms[:, 0:1], pair_geoms[:, 1:2]
-    same = ((a == g1) & (b == g2)) | ((a == g2) & (b == g1))
-    return jnp.any(same & (contact.dist < 0.0), axis=1)
+    return ((a == g1) & (b == g2)) | ((a == g2) & (b == g1))
+
+
+def put_model(model: mujoco.MjModel, impl: str) -> mjx.Model:
+    """The MJX model for `impl`. For warp, without the solver's iteration-limit warnings:
+    the scenes cap the solver's iterations on purpose (DESIGN.md's physics settings), and
+    warp would print one line per step for it; contact-buffer overflows still print."""
+    model = mjx.put_model(model, impl=impl)
+    if impl != "warp":
+        return model
+    from mujoco_warp import OverflowType
+
+    quiet = int(OverflowType.ALL & ~(OverflowType.ITERATIONS | OverflowType.LS_ITERATIONS))
+    return model.replace(opt=model.opt.replace(_impl=model.opt._impl.replace(warn_overflow=quiet)))
+
+
+def contacts_per_world(model: mujoco.MjModel) -> int:
+    """The contact slots impl="jax" allocates for the model: every contact its collision
+    pairs can make. impl="warp" gets this many per world, so neither impl drops one."""
+    return int(mjx.make_data(mjx.put_model(model))._impl.contact.dist.shape[0])
 
 
 class Env:
@@ -240,8 +290,14 @@ class Env:
         self._pair_geoms = contact_pair_geoms(self.mj_model, task.contact_pairs)
         if task.assist is not None and not task.contact_pairs:
             raise ValueError(f"task {task.name!r} has an assist but reads no contact pairs")
-        self.model = mjx.put_model(self.mj_model, impl=config.impl)
-        self._data_template = mjx.make_data(self.model)
+        self.model = put_model(self.mj_model, config.impl)
+        self._contacts_per_world = contacts_per_world(self.mj_model)
+        self._templates: dict[int | None, mjx.Data] = {}
+        rest = mujoco.MjData(self.mj_model)  # the mocap poses the scene file gives
+        self._default_mocap = (
+            rest.mocap_pos.astype(np.float32),
+            rest.mocap_quat.astype(np.float32),
+        )
         self._b, self._a = butterworth2(config.filter_cutoff_hz, 1.0 / CONTROL_DT)
         self.command_size = int(np.size(task.command(task.params(jnp.zeros(())))))
         self.action_size = self.index.command.shape[1]
@@ -258,6 +314,26 @@ class Env:
         return CONTROL_DT
 
     # -- pieces
+
+    def data_template(self, nworld: int | None) -> mjx.Data:
+        """The Data each control step starts from (its state fields then replaced). For
+        impl="warp" it is sized for a batch of `nworld` (the contact list is shared)."""
+        if self.config.impl == "jax":
+            nworld = None  # one template serves any batch
+        elif nworld is None:
+            raise ValueError('impl="warp" steps batches only: use reset_batch/step_batch')
+        if nworld not in self._templates:
+            # Often first asked for inside a jit trace: build concrete arrays, not tracers
+            # (the cache outlives the trace).
+            with jax.ensure_compile_time_eval():
+                self._templates[nworld] = (
+                    mjx.make_data(self.model)
+                    if nworld is None
+                    else mjx.make_data(
+                        self.mj_model, impl="warp", naconmax=self._contacts_per_world * nworld
+                    )
+                )
+        return self._templates[nworld]
 
     def _home_joints(self) -> jax.Array:
         return jnp.asarray(self.index.home_qpos[self.index.qpos_joints])
@@ -306,7 +382,7 @@ class Env:
         qvel = qvel.at[:nroot].set(jax.random.uniform(kr, (nroot,), minval=-1.0, maxval=1.0))
         joint_vel = command @ jax.random.uniform(kj, (self.action_size,), minval=-1.0, maxval=1.0)
         qvel = c.init_vel_noise * qvel.at[idx.qvel_joints].set(joint_vel)
-        mocap_pos, mocap_quat = self._data_template.mocap_pos, self._data_template.mocap_quat
+        mocap_pos, mocap_quat = map(jnp.asarray, self._default_mocap)
         if self.task.place_mocap is not None:
             mocap_pos, mocap_quat = self.task.place_mocap(params)
         physics = PhysicsState(
@@ -334,12 +410,17 @@ class Env:
         )
 
     def physics_step(
-        self, physics: PhysicsState, ctrl: jax.Array, wrench: jax.Array | None = None
+        self,
+        physics: PhysicsState,
+        ctrl: jax.Array,
+        wrench: jax.Array | None = None,
+        nworld: int | None = None,
     ) -> tuple[PhysicsState, jax.Array, jax.Array]:
         """`substeps` MJX steps at fixed ctrl (and a fixed world-frame `wrench` [6] on the
         trunk, if given). Returns the new state, the actuator forces and which of the
-        task's contact pairs touched in any substep (1.0 / 0.0)."""
-        data = self._data_template.replace(
+        task's contact pairs touched in any substep (1.0 / 0.0). `nworld`: the size of the
+        batch this world steps in (`step_batch`; impl="warp" needs it)."""
+        data = self.data_template(nworld).replace(
             qpos=physics.qpos, qvel=physics.qvel, qacc_warmstart=physics.qacc_warmstart, ctrl=ctrl
         )
         if wrench is not None:
@@ -352,7 +433,9 @@ class Env:
         def substep(_, carry):
             d, touched = carry
             d = mjx.step(self.model, d)
-            if len(pairs):  # static: tasks that read no contacts pay nothing for it
+            if len(pairs) and self.config.impl == "warp":
+                touched = touched | touching_warp(d, pairs, nworld)
+            elif len(pairs):  # static: tasks that read no contacts pay nothing for it
                 touched = touched | touching(d, pairs)
             return d, touched
 
@@ -362,17 +445,30 @@ class Env:
         new = physics.replace(qpos=data.qpos, qvel=data.qvel, qacc_warmstart=data.qacc_warmstart)
         return new, data.actuator_force, touched.astype(jnp.float32)
 
-    def step(
+    def reset_batch(self, keys: jax.Array, mu: jax.Array) -> EnvState:
+        """`reset` over a batch: keys [n], mu [n]."""
+        return jax.vmap(self.reset, axis_name=ENV_AXIS)(keys, mu)
+
+    def step_batch(
         self, state: EnvState, action: jax.Array, mu: jax.Array
     ) -> tuple[EnvState, StepOutput]:
+        """`step` over a batch: state, action [n, ...], mu [n]. Either impl."""
+        nworld = action.shape[0]
+        step = functools.partial(self.step, nworld=nworld)
+        return jax.vmap(step, axis_name=ENV_AXIS)(state, action, mu)
+
+    def step(
+        self, state: EnvState, action: jax.Array, mu: jax.Array, nworld: int | None = None
+    ) -> tuple[EnvState, StepOutput]:
         """One control step of the episode's task; `mu` is the curriculum's current value,
-        which the episode that starts here (if this one ends) is played at."""
+        which the episode that starts here (if this one ends) is played at. `nworld`: see
+        `physics_step` (`step_batch` passes it)."""
         task, idx = self.task, self.index
         action = jnp.clip(action, -1.0, 1.0)
         filt, ctrl = filter_step(self._b, self._a, state.filter, self.joint_targets(action))
         p = task.params(state.mu)
         wrench = None if task.assist is None else task.assist(p, state.contacts)
-        physics, torque, contacts = self.physics_step(state.physics, ctrl, wrench)
+        physics, torque, contacts = self.physics_step(state.physics, ctrl, wrench, nworld)
 
         diverged = ~(
             jnp.all(jnp.isfinite(physics.qpos))

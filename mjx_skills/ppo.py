@@ -161,7 +161,7 @@ def init_train_state(
         value=networks.value_network.init(k_value),
     )
     mu = per_env(curriculum.mu, cfg.num_envs)
-    env_state = jax.vmap(env.reset)(jax.random.split(k_env, cfg.num_envs), mu)
+    env_state = env.reset_batch(jax.random.split(k_env, cfg.num_envs), mu)
     return TrainState(
         params=params,
         opt_state=optimizer.init(params),
@@ -204,7 +204,7 @@ def rollout(
 
     def one_step(state: EnvState, key: jax.Array):
         action, policy_extras = policy(state.obs, key)
-        next_state, out = jax.vmap(env.step)(state, action, mu)
+        next_state, out = env.step_batch(state, action, mu)
         transition = brax_types.Transition(
             observation=state.obs,
             action=action,
@@ -374,7 +374,7 @@ def make_evaluator(env: Env, networks, num_envs: int):
     def evaluate(params, normalizer, mu, key):
         policy = make_policy((normalizer, params.policy), deterministic=True)
         mu = per_env(mu, num_envs)
-        state = jax.vmap(env.reset)(jax.random.split(key, num_envs), mu)
+        state = env.reset_batch(jax.random.split(key, num_envs), mu)
         zeros = jnp.zeros(num_envs)
         stats = {k: zeros for k in env.task.episode_stats(env.task.init_memory())}
         # per env: its first episode's return, length, success and stats
@@ -383,7 +383,7 @@ def make_evaluator(env: Env, networks, num_envs: int):
         def one_step(carry, _):
             state, finished, ep = carry
             action, _ = policy(state.obs, key)
-            state, out = jax.vmap(env.step)(state, action, mu)
+            state, out = env.step_batch(state, action, mu)
             first = out.done & ~finished
             now = {
                 "return": out.episode_return,

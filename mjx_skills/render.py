@@ -32,7 +32,7 @@ def rollout(run: Run, state: ppo.TrainState, mu: float, episodes: int = 1, seed:
     """
     mu = jnp.full((episodes,), mu, jnp.float32)
     keys = jax.random.split(jax.random.PRNGKey(seed), episodes)
-    env_state = jax.vmap(run.env.reset)(keys, mu)
+    env_state = run.env.reset_batch(keys, mu)
     qpos, outs = _episode_scan(run.env, run.networks)(
         state.normalizer, state.params.policy, env_state, mu
     )
@@ -62,7 +62,7 @@ def _make_episode_scan(env, networks):
 
         def one(s, _):
             action, _ = policy(s.obs, jax.random.PRNGKey(0))
-            s, out = jax.vmap(env.step)(s, action, mu)
+            s, out = env.step_batch(s, action, mu)
             return s, (s.physics.qpos, out)
 
         _, (qpos, outs) = jax.lax.scan(one, env_state, None, length=env.task.episode_length)

@@ -25,14 +25,14 @@ def locomotion_env() -> Env:
 
 @pytest.fixture(scope="session")
 def env_reset(locomotion_env):
-    """jit(vmap(env.reset)): (keys [n], mu [n]) -> EnvState batch."""
-    return jax.jit(jax.vmap(locomotion_env.reset))
+    """jit(env.reset_batch): (keys [n], mu [n]) -> EnvState batch."""
+    return jax.jit(locomotion_env.reset_batch)
 
 
 @pytest.fixture(scope="session")
 def env_step(locomotion_env):
-    """jit(vmap(env.step)): (state batch, action [n, 12], mu [n]) -> (state, StepOutput).
+    """jit(env.step_batch): (state batch, action [n, 12], mu [n]) -> (state, StepOutput).
 
     Compiled once per batch size; keep the batch size (and float32 mu) fixed to reuse it.
     """
-    return jax.jit(jax.vmap(locomotion_env.step))
+    return jax.jit(locomotion_env.step_batch)

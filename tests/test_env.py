@@ -2,7 +2,7 @@
 action clipping, divergence handling, auto-reset at time-out, the mu an episode reports,
 and the frame conversion the IMU reading relies on.
 
-Every env test shares one compiled `jit(vmap(env.step))` on N envs (conftest.py).
+Every env test shares one compiled `jit(env.step_batch)` on N envs (conftest.py).
 """
 
 import dataclasses
