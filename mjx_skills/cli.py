@@ -16,6 +16,7 @@ Bad input gets one line on stderr and exit code 2, never a traceback.
 from __future__ import annotations
 
 import argparse
+import importlib.util
 import json
 import os
 import pathlib
@@ -267,8 +268,8 @@ def cmd_train(args) -> int:
         config.validate(len(devices))
     except ValueError as e:  # config values out of range, unknown task or network
         raise UsageError(str(e)) from None
-    if config.env.impl == "warp":
-        raise UsageError("impl=warp is not available yet in this version; use --impl jax")
+    if config.env.impl == "warp" and importlib.util.find_spec("mujoco_warp") is None:
+        raise UsageError("--impl warp needs MuJoCo Warp: pip install 'mjx-skills[warp]'")
     run_dir = (
         args.resume
         or args.run_dir

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import contextlib
 import errno
+import importlib.util
 import json
 import math
 import os
@@ -41,6 +42,7 @@ from mjx_skills.train import Run, train
 TINY = PRESETS["tiny"]
 B = TINY.ppo.env_steps_per_iteration  # env steps per iteration (256)
 HUGE = str(10**30)
+HAS_WARP = importlib.util.find_spec("mujoco_warp") is not None  # else --impl warp is refused
 TIMING_KEYS = {"wall_s", "steps_per_s", "compile_s"}
 
 pytestmark = pytest.mark.slow
@@ -655,7 +657,7 @@ TRAIN = Grammar(
         "--filter-cutoff": _pick(["5.0", "7.4"], ["7.5", "0"] + BAD_FLOAT),
         "--mu-init": _pick(["0", "0.5", "1"], ["1.5", "-0.1"] + BAD_FLOAT),
         "--devices": _pick(["1"], ["0", "2", HUGE] + BAD_INT),
-        "--impl": _pick(["jax"], ["warp", "cuda", ""]),
+        "--impl": _pick(["jax"], ["cuda", ""] + ([] if HAS_WARP else ["warp"])),
         "--resume": _pick(["@RUN"], ["nope", "afile", "emptydir", "@NOCKPT", "@BADCONFIG"]),
     },
     flags=_mostly(["--quiet"], [[], ["--bogus"], ["--steps=abc"], ["-h"]]),
