@@ -16,7 +16,6 @@ Bad input gets one line on stderr and exit code 2, never a traceback.
 from __future__ import annotations
 
 import argparse
-import importlib.util
 import json
 import os
 import pathlib
@@ -255,6 +254,7 @@ def _train_config(args):
 def cmd_train(args) -> int:
     import jax
 
+    from mjx_skills.env import warp_installed
     from mjx_skills.progress import Progress
     from mjx_skills.train import train
 
@@ -268,7 +268,7 @@ def cmd_train(args) -> int:
         config.validate(len(devices))
     except ValueError as e:  # config values out of range, unknown task or network
         raise UsageError(str(e)) from None
-    if config.env.impl == "warp" and importlib.util.find_spec("mujoco_warp") is None:
+    if config.env.impl == "warp" and not warp_installed():
         raise UsageError("--impl warp needs MuJoCo Warp: pip install 'mjx-skills[warp]'")
     run_dir = (
         args.resume

@@ -36,6 +36,7 @@ import contextlib
 import dataclasses
 import functools
 import importlib.resources
+import importlib.util
 import io
 
 import jax
@@ -253,6 +254,11 @@ def _same_pair(geom: jax.Array, pair_geoms: np.ndarray) -> jax.Array:
     a, b = geom[:, 0], geom[:, 1]
     g1, g2 = pair_geoms[:, 0:1], pair_geoms[:, 1:2]
     return ((a == g1) & (b == g2)) | ((a == g2) & (b == g1))
+
+
+def warp_installed() -> bool:
+    """Whether impl="warp" can run here (MuJoCo Warp and warp-lang importable)."""
+    return importlib.util.find_spec("mujoco_warp") is not None
 
 
 def put_model(model: mujoco.MjModel, impl: str) -> mjx.Model:

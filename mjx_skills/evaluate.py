@@ -14,6 +14,8 @@ import jax
 import jax.numpy as jnp
 
 from mjx_skills import checkpoint, ppo
+from mjx_skills.config import override
+from mjx_skills.env import warp_installed
 from mjx_skills.train import Run, load_run_config
 
 EVAL_FILE = "eval.json"
@@ -30,6 +32,10 @@ def load_run(run_dir: pathlib.Path, best: bool = False) -> tuple[Run, ppo.TrainS
     device, and its step."""
     run_dir = pathlib.Path(run_dir)
     config = load_run_config(run_dir)
+    if config.env.impl == "warp" and not warp_installed():
+        # The same physics on MJX's JAX path: a policy does not depend on the impl, so a
+        # run trained with warp on a GPU evaluates and renders anywhere.
+        config = override(config, **{"env.impl": "jax"})
     run = Run.build(config, devices=jax.local_devices()[:1])
     folder = checkpoint.BEST_DIR if best else checkpoint.CHECKPOINT_DIR
     restored = checkpoint.restore_latest(run_dir, run.initial_state(), folder=folder)
