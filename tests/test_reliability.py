@@ -786,7 +786,7 @@ BAD_INPUT_SETTINGS = dict(
 
 @pytest.mark.parametrize(
     ("command", "grammar", "examples"),
-    [("train", TRAIN, 60), ("sweep", SWEEP, 25), ("plot", PLOT, 25), ("render", RENDER, 25)],
+    [("train", TRAIN, 60), ("sweep", SWEEP, 25), ("plot", PLOT, 50), ("render", RENDER, 25)],
     ids=["train", "sweep", "plot", "render"],
 )
 def test_bad_input_exits_0_or_2_with_one_line(
