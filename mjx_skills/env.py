@@ -268,7 +268,11 @@ def put_model(model: mujoco.MjModel, impl: str) -> mjx.Model:
     model = mjx.put_model(model, impl=impl)
     if impl != "warp":
         return model
+    import warp
     from mujoco_warp import OverflowType
+
+    warp.config.quiet = True  # no banner in our output
+    warp.config.log_level = warp.LOG_WARNING  # nor a line per kernel module loaded
 
     quiet = int(OverflowType.ALL & ~(OverflowType.ITERATIONS | OverflowType.LS_ITERATIONS))
     return model.replace(opt=model.opt.replace(_impl=model.opt._impl.replace(warn_overflow=quiet)))
