@@ -9,14 +9,14 @@
 # Needs the wheels in .wheels/ (see gpu_skills.sh). impl=warp needs warp-lang (~150 MB,
 # over one call's carry): carry it in pieces on earlier calls to the same warm machine,
 # each call copying its piece to /tmp/wparts (`cp .wp/* /tmp/wparts/`); the pieces are
-# named so that `cat /tmp/wparts/p*` in name order is the wheel. mujoco-warp's and
+# named warp.0, warp.1, ... so that `cat /tmp/wparts/warp.*` is the wheel. mujoco-warp's and
 # playground's wheels may be carried the same way.
 set -euo pipefail
 export PYTHONPATH=/tmp/site JAX_COMPILATION_CACHE_DIR=/tmp/jax_cache PYTHONUNBUFFERED=1
 python3 -m pip install -q --upgrade --no-index --no-deps --no-compile --target /tmp/site .wheels/*.whl
 python3 -m pip install -q --upgrade --no-index --no-deps --no-build-isolation --target /tmp/site .
-if ls /tmp/wparts/p* >/dev/null 2>&1; then
-  cat /tmp/wparts/p* >/tmp/warp_lang-1.19.0-py3-none-manylinux_2_28_x86_64.whl
+if ls /tmp/wparts/warp.* >/dev/null 2>&1; then
+  cat /tmp/wparts/warp.* >/tmp/warp_lang-1.19.0-py3-none-manylinux_2_28_x86_64.whl
   python3 -m pip install -q --no-index --no-deps --target /tmp/site \
     /tmp/warp_lang-1.19.0-py3-none-manylinux_2_28_x86_64.whl
 fi

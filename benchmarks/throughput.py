@@ -21,6 +21,7 @@ ratio = train env steps/s x substeps / raw physics steps/s (target >= 0.5).
 from __future__ import annotations
 
 import argparse
+import importlib.metadata
 import json
 import pathlib
 import platform
@@ -137,6 +138,14 @@ def write_result(out: pathlib.Path, result: dict) -> None:
     out.write_text(json.dumps(result, indent=1) + "\n")
 
 
+def warp_version() -> str | None:
+    """warp-lang's version where it is installed (impl=warp rows need it)."""
+    try:
+        return importlib.metadata.version("warp-lang")
+    except importlib.metadata.PackageNotFoundError:
+        return None
+
+
 def grid_rows(a: argparse.Namespace) -> list[dict]:
     """Each (task, size, impl) in a fresh process of this script."""
     rows = []
@@ -173,7 +182,13 @@ def main() -> None:
         print(json.dumps(measure(a.task, a.num_envs, a.iterations, a.raw_steps, a.impl)))
         return
 
-    head = measure(a.task, a.num_envs, a.iterations, a.raw_steps, a.impl)
+    rows = grid_rows(a) if a.grid else []
+    # the headline: the grid's row for --task/--num-envs/--impl where it has one
+    same = [
+        r for r in rows if (r["task"], r["num_envs"], r["impl"]) == (a.task, a.num_envs, a.impl)
+    ]
+    head = same[0] if same and "error" not in same[0] else None
+    head = head or measure(a.task, a.num_envs, a.iterations, a.raw_steps, a.impl)
     result = {
         "device": str(jax.devices()[0].device_kind),
         "platform": jax.default_backend(),
@@ -181,14 +196,15 @@ def main() -> None:
             "jax": jax.__version__,
             "mujoco": mujoco.__version__,
             "python": platform.python_version(),
+            "warp": warp_version(),
         },
         **head,
         "command": f"python benchmarks/throughput.py --task {a.task} --num-envs {a.num_envs} "
-        f"--iterations {a.iterations}",
+        f"--iterations {a.iterations} --impl {a.impl}",
         "date": time.strftime("%Y-%m-%d"),
     }
     if a.grid:
-        result["rows"] = grid_rows(a)
+        result["rows"] = rows
         result["command"] += f" --grid --tasks {a.tasks} --sizes {a.sizes} --impls {a.impls}"
     write_result(a.out, result)
 
