@@ -183,6 +183,6 @@ def render_run(
         write_video(out, images, fps)
     if sheet is not None:
         pathlib.Path(sheet).parent.mkdir(parents=True, exist_ok=True)
-        step = max(1, len(images) // 12)
-        Image.fromarray(contact_sheet(images[::step][:12], cols=4)).save(sheet)
+        stride = max(1, len(images) // 12)
+        Image.fromarray(contact_sheet(images[::stride][:12], cols=4)).save(sheet)
     return {"frames": len(images), "fps": fps, "success": successes, "checkpoint": step}

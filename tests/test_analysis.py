@@ -271,7 +271,7 @@ def _render_facts(run_dir: str, tmp: str) -> dict:
 
     # expected frame count, independently of render_run: every 10th state of each env's
     # first episode, which is first-done index + 1 states long
-    run, state, _ = render.load_run(run_dir)
+    run, state, facts["checkpoint"] = render.load_run(run_dir)
     qpos, outs = render.rollout(run, state, 1.0, 2)
     done = np.asarray(outs.done)
     lengths = []
@@ -352,6 +352,7 @@ def test_render_gif_and_sheet(render_facts):
     assert f["gif_frames"] == f["expected"]
     assert f["gif_size"] == [64, 48]
     assert f["sheet_exists"]
+    assert f["gif"]["checkpoint"] == f["checkpoint"]  # the sheet's stride once overwrote it
     # up to 12 frames spread over the video, 4 per row
     shown = min(12, math.ceil(f["expected"] / max(1, f["expected"] // 12)))
     assert f["sheet_size"] == [4 * 64, math.ceil(shown / 4) * 48]
