@@ -8,7 +8,9 @@ the feet's and calves' floor contacts to tell flight from ground.
 
 Reward terms (sign-free; weights in the task file):
 - `rotation_rate`: the angular velocity about the flip axis in the flip direction, clipped
-  at `max_rate` and paid only until a full turn is done (so spinning on does not pay);
+  at `max_rate`, paid only for new progress in the turn (rotation beyond the episode's
+  furthest, up to the full turn): rocking back and forth, or spinning on after the
+  turn, does not pay; at most 2 pi of it per episode;
   rotation with a foot or calf on the floor pays `GROUND_SHARE` of it (the take-off and
   landing earn, but a tumble over the legs earns half what a flip does);
 - `off_axis_rate_l2`: squared angular velocity about the axis that must stay still (the
@@ -109,9 +111,13 @@ def make_rotation_task(
     spin, still = AXES[axis], AXES[still_axis]
 
     def rotation_rate(robot: RobotState, m: Memory) -> jax.Array:
-        rate = jnp.clip(direction * robot.trunk_ang_vel[spin], 0.0, max_rate)
-        rate = flight_weighted(rate, on_ground(robot))
-        return jnp.where(m.rotation < FULL_TURN, rate, 0.0)
+        # progress only: the part of this step's turn beyond the episode's furthest so far
+        # (up to the full turn), as a rate. Paying every forward swing let a CPU-trained
+        # barrel roll rock from side to side past R_bar without ever turning 1 rad.
+        turned = direction * robot.trunk_ang_vel[spin] * CONTROL_DT
+        reached = jnp.minimum(m.rotation + turned, FULL_TURN)
+        rate = jnp.clip((reached - m.max_rotation) / CONTROL_DT, 0.0, max_rate)
+        return flight_weighted(rate, on_ground(robot))
 
     def off_axis_rate_l2(robot: RobotState) -> jax.Array:
         return jnp.square(jnp.clip(robot.trunk_ang_vel[still], -max_rate, max_rate))

@@ -71,9 +71,26 @@ def test_forward_pitch_earns_nothing():
 def test_rotation_rate_is_clipped_and_stops_after_a_full_turn():
     _, parts = terms(backflip.TASK, robot(ang_vel=(0.0, -100.0, 0.0)))
     assert parts["rotation_rate"] == pytest.approx(15.0 * DT)
-    done = backflip.TASK.init_memory().replace(rotation=jnp.float32(2 * math.pi + 0.1))
+    turned = jnp.float32(2 * math.pi + 0.1)
+    done = backflip.TASK.init_memory().replace(rotation=turned, max_rotation=turned)
     _, parts = terms(backflip.TASK, robot(ang_vel=(0.0, -8.0, 0.0)), done)
     assert parts["rotation_rate"] == 0.0
+
+
+def test_rotation_pays_only_progress_beyond_the_furthest_so_far():
+    """A swing back and forth re-covers old ground: no reward until it passes its furthest
+    (the loophole a CPU-trained barrel roll found: rocking past R_bar)."""
+
+    def paid(rotation, furthest, rate=8.0):
+        m = barrel_roll.TASK.init_memory().replace(
+            rotation=jnp.float32(rotation), max_rotation=jnp.float32(furthest)
+        )
+        return terms(barrel_roll.TASK, robot(ang_vel=(rate, 0.0, 0.0)), m)[1]["rotation_rate"]
+
+    assert paid(0.3, 0.8) == 0.0  # swinging back towards the furthest point
+    assert paid(0.78, 0.8) == pytest.approx(0.06, abs=1e-5)  # 8 rad/s x 10 ms, 2 cm of it old
+    assert paid(0.8, 0.8) == pytest.approx(8.0 * DT)  # at the front: the whole step is new
+    assert paid(2 * math.pi - 0.02, 2 * math.pi - 0.02) == pytest.approx(0.02, abs=1e-5)
 
 
 def test_rolling_sideways_is_penalised_in_backflip():
