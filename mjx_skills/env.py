@@ -2,8 +2,8 @@
 
 `reset` and `step` act on one env; `reset_batch` and `step_batch` are their `vmap`s, which
 the trainer scans over time with the batch axis inside the scan (the layout that runs at
-the physics ceiling). Physics runs at
-400 Hz, the policy at 100 Hz: each control step is `substeps` MJX steps.
+the physics ceiling). Physics runs at 400 Hz, the policy at 100 Hz: each control step is
+`substeps` MJX steps.
 
 An action is an offset from the home pose, scaled and clipped to the joint ranges, then
 smoothed by a second-order Butterworth low-pass filter (the paper's jerk filter) whose
@@ -443,10 +443,11 @@ class Env:
         def substep(_, carry):
             d, touched = carry
             d = mjx.step(self.model, d)
-            if len(pairs) and self.config.impl == "warp":
-                touched = touched | touching_warp(d, pairs, nworld)
-            elif len(pairs):  # static: tasks that read no contacts pay nothing for it
-                touched = touched | touching(d, pairs)
+            if len(pairs):  # static: tasks that read no contacts pay nothing for it
+                warp = self.config.impl == "warp"
+                touched = touched | (
+                    touching_warp(d, pairs, nworld) if warp else touching(d, pairs)
+                )
             return d, touched
 
         data, touched = jax.lax.fori_loop(

@@ -110,12 +110,15 @@ def make_rotation_task(
     """A task: one full turn about `axis` (body frame) in `direction` (+1/-1), landed."""
     spin, still = AXES[axis], AXES[still_axis]
 
+    def turned(robot: RobotState) -> jax.Array:
+        """This control step's rotation in the flip direction (rad)."""
+        return direction * robot.trunk_ang_vel[spin] * CONTROL_DT
+
     def rotation_rate(robot: RobotState, m: Memory) -> jax.Array:
         # progress only: the part of this step's turn beyond the episode's furthest so far
         # (up to the full turn), as a rate. Paying every forward swing let a CPU-trained
         # barrel roll rock from side to side past R_bar without ever turning 1 rad.
-        turned = direction * robot.trunk_ang_vel[spin] * CONTROL_DT
-        reached = jnp.minimum(m.rotation + turned, FULL_TURN)
+        reached = jnp.minimum(m.rotation + turned(robot), FULL_TURN)
         rate = jnp.clip((reached - m.max_rotation) / CONTROL_DT, 0.0, max_rate)
         return flight_weighted(rate, on_ground(robot))
 
@@ -147,13 +150,13 @@ def make_rotation_task(
         )
 
     def update_memory(m: Memory, robot: RobotState, p: Params) -> Memory:
-        turned = direction * robot.trunk_ang_vel[spin] * CONTROL_DT
-        rotation = m.rotation + turned
+        step_turn = turned(robot)
+        rotation = m.rotation + step_turn
         landed = (rotation >= FULL_TURN) & on_feet(robot)
         return Memory(
             rotation=rotation,
             max_rotation=jnp.maximum(m.max_rotation, rotation),
-            airborne_rotation=m.airborne_rotation + airborne_part(turned, on_ground(robot)),
+            airborne_rotation=m.airborne_rotation + airborne_part(step_turn, on_ground(robot)),
             upright_steps=jnp.where(landed, m.upright_steps + 1, 0),
         )
 
