@@ -29,6 +29,13 @@ def make_env(impl: str) -> Env:
     return Env(wall_backflip.TASK, EnvConfig(impl=impl, init_joint_noise=0.0, init_vel_noise=0.0))
 
 
+def start_on_ramp(env: Env):
+    """The batch's start: every world at rest, its trunk at its `RAMP_X`."""
+    state = jax.jit(env.reset_batch)(jax.random.split(jax.random.key(0), N), jnp.zeros(N))
+    qpos = state.physics.qpos.at[:, 0].set(RAMP_X)
+    return state.replace(physics=state.physics.replace(qpos=qpos))
+
+
 @pytest.fixture(scope="module")
 def rollouts():
     """qpos [STEPS, N, nq] and contact flags [STEPS, N, pairs] of both impls from the same
@@ -36,10 +43,7 @@ def rollouts():
     out = {}
     for impl in ("jax", "warp"):
         env = make_env(impl)
-        state = jax.jit(env.reset_batch)(jax.random.split(jax.random.key(0), N), jnp.zeros(N))
-        state = state.replace(
-            physics=state.physics.replace(qpos=state.physics.qpos.at[:, 0].set(RAMP_X))
-        )
+        state = start_on_ramp(env)
         step = jax.jit(env.step_batch)
         actions = jax.random.uniform(jax.random.key(1), (STEPS, N, env.action_size), minval=-1)
         qpos, contacts = [], []
@@ -70,8 +74,7 @@ def test_each_world_sees_its_own_contacts(rollouts):
 
 def test_warp_contacts_match_mujoco_c():
     env = make_env("warp")
-    state = jax.jit(env.reset_batch)(jax.random.split(jax.random.key(0), N), jnp.zeros(N))
-    physics = state.physics.replace(qpos=state.physics.qpos.at[:, 0].set(RAMP_X))
+    physics = start_on_ramp(env).physics
     ctrl = jnp.broadcast_to(jnp.asarray(env.index.home_ctrl), (N, env.action_size))
 
     def batch_step(p, c):
