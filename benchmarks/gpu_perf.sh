@@ -13,7 +13,10 @@
 # playground's wheels may be carried the same way.
 set -euo pipefail
 export PYTHONPATH=/tmp/site JAX_COMPILATION_CACHE_DIR=/tmp/jax_cache PYTHONUNBUFFERED=1
-python3 -m pip install -q --upgrade --no-index --no-deps --no-compile --target /tmp/site .wheels/*.whl
+if ls .wheels/*.whl >/dev/null 2>&1; then  # absent when an earlier call installed them
+  python3 -m pip install -q --upgrade --no-index --no-deps --no-compile --target /tmp/site .wheels/*.whl
+fi
+mkdir -p /tmp/wparts && cp .wp/* /tmp/wparts/ 2>/dev/null || true
 python3 -m pip install -q --upgrade --no-index --no-deps --no-build-isolation --target /tmp/site .
 if ls /tmp/wparts/warp.* >/dev/null 2>&1; then
   cat /tmp/wparts/warp.* >/tmp/warp_lang-1.19.0-py3-none-manylinux_2_28_x86_64.whl
