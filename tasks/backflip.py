@@ -3,7 +3,8 @@
 Backward is nose-up: a negative angular velocity about the trunk's y (left) axis. The
 paper's terms: reward the pitch rate, penalise rotation about the trunk's long axis and
 joint torque; the termination penalty is phased in by the curriculum (curricula/flip.py).
-Ours adds one for the landing (`upright_after_turn`, see tasks/rotation.py).
+Ours also penalises yaw (the heading stays) and adds a term for the landing
+(`upright_after_turn`, see tasks/rotation.py).
 """
 
 from mjx_skills.tasks.rotation import make_rotation_task
@@ -30,7 +31,7 @@ TASK = make_rotation_task(
     description="A standing backflip: one full backward turn, landed on the feet.",
     axis="pitch",
     direction=-1.0,
-    still_axis="roll",
+    still_axes=("roll", "yaw"),
     weights=WEIGHTS,
     threshold=THRESHOLD,
     step=STEP,

@@ -13,13 +13,15 @@ Reward terms (sign-free; weights in the task file):
   turn, does not pay; at most 2 pi of it per episode;
   rotation with a foot or calf on the floor pays `GROUND_SHARE` of it (the take-off and
   landing earn, but a tumble over the legs earns half what a flip does);
-- `off_axis_rate_l2`: squared angular velocity about the axis that must stay still (the
-  trunk's long axis for a backflip, the pitch axis for a barrel roll), the rate clipped
-  at `max_rate` like the reward's: every term is bounded, so one env whose physics jitters
-  at a huge (but finite) rate cannot swamp the value targets and, through advantage
-  normalisation, the whole batch's gradient (the suspected cause of what the first GPU
-  backflip showed: a policy turning full flips collapsed after its value loss jumped
-  10^4-fold while the mean reward terms stayed flat);
+- `off_axis_rate_l2`: squared angular velocity about the two axes that must stay still
+  (roll and yaw for a backflip, pitch and yaw for a barrel roll), each rate clipped
+  at `max_rate` like the reward's (yaw is among them since a CPU-trained barrel roll
+  penalised for pitch alone landed with its heading turned by ~76 deg). Every term is
+  bounded, so one env whose physics jitters at a huge (but finite) rate cannot swamp
+  the value targets and, through advantage normalisation, the whole batch's gradient (the
+  suspected cause of what the first GPU backflip showed: a policy turning full flips
+  collapsed after its value loss jumped 10^4-fold while the mean reward terms stayed
+  flat);
 - `upright_after_turn`: once a flip is done (the full turn, `AIRBORNE_TURN` of it in
   flight, so a tumble that stands up earns none of it), how upright the trunk is (a
   kernel of the tilt, `posture.uprightness`: 1 level, 1/2 at 20 deg), paid every step:
@@ -39,6 +41,7 @@ import math
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 from flax import struct
 
 from mjx_skills.curricula import flip as curriculum
@@ -96,7 +99,7 @@ def make_rotation_task(
     description: str,
     axis: str,
     direction: float,
-    still_axis: str,
+    still_axes: tuple[str, ...],
     weights: dict[str, float],
     threshold: float,
     step: float,
@@ -108,7 +111,7 @@ def make_rotation_task(
     hold_steps: int = 50,
 ) -> Task:
     """A task: one full turn about `axis` (body frame) in `direction` (+1/-1), landed."""
-    spin, still = AXES[axis], AXES[still_axis]
+    spin, still = AXES[axis], np.asarray([AXES[a] for a in still_axes])
 
     def turned(robot: RobotState) -> jax.Array:
         """This control step's rotation in the flip direction (rad)."""
@@ -123,7 +126,7 @@ def make_rotation_task(
         return flight_weighted(rate, on_ground(robot))
 
     def off_axis_rate_l2(robot: RobotState) -> jax.Array:
-        return jnp.square(jnp.clip(robot.trunk_ang_vel[still], -max_rate, max_rate))
+        return jnp.sum(jnp.square(jnp.clip(robot.trunk_ang_vel[still], -max_rate, max_rate)))
 
     def upright_after_turn(robot: RobotState, m: Memory) -> jax.Array:
         return jnp.where(flipped(m), uprightness(robot), 0.0)

@@ -141,6 +141,17 @@ def test_barrel_roll_rewards_roll_and_penalises_pitch():
     assert parts["off_axis_rate_l2"] == pytest.approx(-0.1 * 64.0 * DT) and total < 0.0
 
 
+@pytest.mark.parametrize("task, weight", [(backflip.TASK, -0.05), (barrel_roll.TASK, -0.1)])
+def test_flips_penalise_yaw_so_the_heading_stays(task, weight):
+    """A flip turns about one axis: a twist about the trunk's z axis costs, and adds to the
+    other off-axis rate (a CPU barrel roll penalised for pitch alone landed ~76 deg off)."""
+    _, parts = terms(task, robot(ang_vel=(0.0, 0.0, 3.0)))
+    assert parts["off_axis_rate_l2"] == pytest.approx(weight * 9.0 * DT)
+    other = (6.0, 0.0, 3.0) if task is backflip.TASK else (0.0, 6.0, 3.0)
+    _, parts = terms(task, robot(ang_vel=other))
+    assert parts["off_axis_rate_l2"] == pytest.approx(weight * 45.0 * DT)
+
+
 @pytest.mark.parametrize(
     "z, q, clearance",
     [
