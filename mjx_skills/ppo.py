@@ -36,6 +36,12 @@ NETWORKS = {"small": (128, 128), "large": (256, 256)}
 # Upper bounds that catch typos (10**30 envs) before they fail deep inside XLA.
 LIMITS = {"num_envs": 2**22, "unroll_length": 10_000, "num_minibatches": 2**22, "num_epochs": 1000}
 MAX_LAYER = 65_536
+# The observation normaliser's floor on a feature's std (brax's default is 1e-6; rsl_rl
+# adds 1e-2). A feature held constant for a while (the curriculum value an env-driven task
+# observes, while mu stays 0) gets a std near zero, and its first change of a few mm then
+# reached the policy multiplied by ~10^4: a CPU-trained double jump's KL jumped to 10^11
+# in the update after mu first moved, and the policy collapsed to standing still.
+OBS_STD_MIN = 1e-2
 
 
 @dataclasses.dataclass(frozen=True)
@@ -255,6 +261,15 @@ def episode_maxima(outs: StepOutput, counted: jax.Array) -> dict[str, jax.Array]
     }
 
 
+def update_normalizer(
+    normalizer: running_statistics.RunningStatisticsState, observations: jax.Array
+) -> running_statistics.RunningStatisticsState:
+    """Add a rollout's observations to the running statistics, reduced across devices."""
+    return running_statistics.update(
+        normalizer, observations, std_min_value=OBS_STD_MIN, pmap_axis_name=AXIS
+    )
+
+
 def sgd(loss_fn, optimizer, params, opt_state, normalizer, data, key, cfg: PPOConfig):
     """`num_epochs` passes over `data` ([B, T] batch-major), in `num_minibatches` of envs."""
 
@@ -311,9 +326,7 @@ def make_iteration(env: Env, networks, optimizer, cfg: PPOConfig, mesh: Mesh):
         # 2. Observation statistics, reduced across devices.
         normalizer = ts.normalizer
         if cfg.normalize_observations:
-            normalizer = running_statistics.update(
-                normalizer, data.observation, pmap_axis_name=AXIS
-            )
+            normalizer = update_normalizer(normalizer, data.observation)
 
         # 3. Curriculum: the threshold rule on the episodes that finished, all devices.
         counted = counted_episodes(outs, mu)

@@ -25,6 +25,7 @@ import textwrap
 import time
 
 import jax
+import jax.numpy as jnp
 import numpy as np
 import pytest
 
@@ -369,6 +370,23 @@ def test_ppo_improves_the_return(cfg, tmp_path):
     gains = learning_gains(cfg, tmp_path)
     assert gains["tracking"] > 0.0004, gains
     assert gains["reward"] > 0.0015, gains
+
+
+def test_a_feature_held_constant_stays_small_when_it_first_changes():
+    """An env-driven task observes its curriculum value, which sits still while mu = 0.
+    Its first change (4 mm of platform) must reach the policy as a small input: with
+    brax's std floor (1e-6) it arrived as ~4000 and a CPU double jump's policy blew up."""
+    from mjx_skills.brax_parts import running_statistics
+
+    held, varied = jnp.full((64, 1), 0.05), jnp.linspace(-1.0, 1.0, 64)[:, None]
+    batch = jnp.concatenate([held, varied], axis=1)  # [envs, features]
+    update = jax.vmap(ppo.update_normalizer, in_axes=(None, 0), axis_name=ppo.AXIS)
+    state = running_statistics.init_state(jax.ShapeDtypeStruct((2,), jnp.float32))
+    for _ in range(20):
+        state = jax.tree.map(lambda x: x[0], update(state, batch[None]))
+    moved = running_statistics.normalize(jnp.asarray([0.054, 0.0]), state)
+    assert abs(float(moved[0])) == pytest.approx(0.4, abs=0.01)  # 4 mm over the 1 cm floor
+    assert float(state.std[1]) == pytest.approx(float(jnp.std(varied)), rel=1e-3)
 
 
 # --- data parallel over 2 devices ----------------------------------------------------
