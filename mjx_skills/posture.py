@@ -19,6 +19,13 @@ def trunk_clearance(robot: RobotState) -> jax.Array:
     return robot.trunk_pos[2] - jnp.sum(jnp.abs(rz) * jnp.asarray(GO1.trunk_half_sizes))
 
 
+def heading(robot: RobotState) -> jax.Array:
+    """Yaw of the trunk's forward axis over the floor (rad, in (-pi, pi]; 0 at the start,
+    which faces +x). Meaningful while the trunk is not near vertical: read it landed."""
+    w, x, y, z = robot.trunk_quat
+    return jnp.arctan2(2 * (x * y + w * z), 1 - 2 * (y * y + z * z))
+
+
 def touching(contacts: jax.Array, which=slice(None)) -> jax.Array:
     """Whether any of the task's contact pairs `which` (indices or a slice into
     `RobotState.contacts`) touched in the control step. False when there are none."""

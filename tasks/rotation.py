@@ -45,7 +45,7 @@ import numpy as np
 from flax import struct
 
 from mjx_skills.curricula import flip as curriculum
-from mjx_skills.posture import on_feet, touching, trunk_clearance, uprightness
+from mjx_skills.posture import heading, on_feet, touching, trunk_clearance, uprightness
 from mjx_skills.rewards import joint_torque_l2
 from mjx_skills.robot import GO1, RobotState
 from mjx_skills.task import CONTROL_DT, CurriculumSpec, Task, weighted_reward
@@ -68,6 +68,7 @@ class Memory:
     max_rotation: jax.Array  # the largest it has been this episode
     airborne_rotation: jax.Array  # the part of it turned with no foot or calf on the floor
     upright_steps: jax.Array  # consecutive steps on the feet after a full turn
+    heading: jax.Array  # the trunk's latest yaw (rad): at the episode's end, how far it turned
 
 
 def params(mu: jax.Array) -> Params:
@@ -150,6 +151,7 @@ def make_rotation_task(
             max_rotation=zero,
             airborne_rotation=zero,
             upright_steps=jnp.zeros((), jnp.int32),
+            heading=zero,
         )
 
     def update_memory(m: Memory, robot: RobotState, p: Params) -> Memory:
@@ -161,6 +163,7 @@ def make_rotation_task(
             max_rotation=jnp.maximum(m.max_rotation, rotation),
             airborne_rotation=m.airborne_rotation + airborne_part(step_turn, on_ground(robot)),
             upright_steps=jnp.where(landed, m.upright_steps + 1, 0),
+            heading=heading(robot),
         )
 
     def success(m: Memory, robot: RobotState, p: Params, terminated: jax.Array) -> jax.Array:
@@ -192,6 +195,9 @@ def make_rotation_task(
         episode_stats=lambda m: {
             "max_rotation": m.max_rotation,
             "airborne_rotation": m.airborne_rotation,
+            # a flip lands facing the way it started: a CPU barrel roll with yaw
+            # unpenalised landed 76 deg off on average
+            "heading_change_deg": jnp.degrees(jnp.abs(m.heading)),
         },
         contact_pairs=FLOOR_PAIRS,
     )

@@ -250,6 +250,18 @@ def test_full_barrel_roll_counts_and_a_backflip_does_not():
     assert not ok
 
 
+def test_heading_change_is_read_at_the_end_of_the_episode():
+    """A roll landed facing 30 deg off its start reports 30 (as `episode/heading_change_deg`);
+    one landed straight, ~0."""
+    states = trajectory(0, 1.0, 2 * math.pi, land_upright=True)
+    m, _ = play(barrel_roll.TASK, states)
+    assert float(barrel_roll.TASK.episode_stats(m)["heading_change_deg"]) < 0.01
+    turned = states.replace(trunk_quat=states.trunk_quat.at[-1].set(quat(2, math.radians(-30))))
+    m, _ = play(barrel_roll.TASK, turned)
+    stats = barrel_roll.TASK.episode_stats(m)
+    assert float(stats["heading_change_deg"]) == pytest.approx(30.0, abs=1e-3)
+
+
 def test_a_tumble_over_the_legs_is_no_flip():
     """A full turn with a foot or a calf on the floor throughout, landed: not a flip."""
     for grounded in (FEET_DOWN[:1], (6,)):  # a front foot; a rear calf
