@@ -75,6 +75,8 @@ def trained(tmp_path_factory):
     for r in rows:  # mu 0.3, 0.6, 0.9, 1.0: reaches 0.25 / 0.5 / 1 at 256 / 512 / 1024 steps
         r["mu"] = min(1.0, 0.3 * r["iteration"])
         r["curriculum_value"] = 0.5 + 2.0 * r["mu"]
+        # a return in every row: a tiny run logs none when no episode ends in its 64 steps
+        r["episode_return"] = 0.5 * r["iteration"]
     (rising / METRICS).write_text("".join(json.dumps(r) + "\n" for r in rows))
 
     sweep_dir = root / "sweep"
