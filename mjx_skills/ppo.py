@@ -38,8 +38,8 @@ LIMITS = {"num_envs": 2**22, "unroll_length": 10_000, "num_minibatches": 2**22, 
 MAX_LAYER = 65_536
 # The observation normaliser's floor on a feature's std (brax's default is 1e-6; rsl_rl
 # adds 1e-2). A feature held constant for a while (the curriculum value an env-driven task
-# observes, while mu stays 0) gets a std near zero, and its first change of a few mm then
-# reached the policy multiplied by ~10^4: a CPU-trained double jump's KL jumped to 10^11
+# observes, while mu stays 0) gets a std near zero (~6e-6, float32 noise), and its first
+# change of 4 mm then reached the policy as ~650: a CPU-trained double jump's KL jumped to 10^11
 # in the update after mu first moved, and the policy collapsed to standing still.
 OBS_STD_MIN = 1e-2
 

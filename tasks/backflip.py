@@ -31,7 +31,6 @@ TASK = make_rotation_task(
     description="A standing backflip: one full backward turn, landed on the feet.",
     axis="pitch",
     direction=-1.0,
-    still_axes=("roll", "yaw"),
     weights=WEIGHTS,
     threshold=THRESHOLD,
     step=STEP,

@@ -21,7 +21,6 @@ TASK = make_rotation_task(
     description="A barrel roll: one full turn about the forward axis, landed on the feet.",
     axis="roll",
     direction=1.0,
-    still_axes=("pitch", "yaw"),
     weights=WEIGHTS,
     threshold=THRESHOLD,
     step=STEP,

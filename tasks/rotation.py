@@ -100,7 +100,6 @@ def make_rotation_task(
     description: str,
     axis: str,
     direction: float,
-    still_axes: tuple[str, ...],
     weights: dict[str, float],
     threshold: float,
     step: float,
@@ -112,7 +111,8 @@ def make_rotation_task(
     hold_steps: int = 50,
 ) -> Task:
     """A task: one full turn about `axis` (body frame) in `direction` (+1/-1), landed."""
-    spin, still = AXES[axis], np.asarray([AXES[a] for a in still_axes])
+    spin = AXES[axis]
+    still = np.asarray([i for i in AXES.values() if i != spin])  # the two off-axis rates
 
     def turned(robot: RobotState) -> jax.Array:
         """This control step's rotation in the flip direction (rad)."""

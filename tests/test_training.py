@@ -375,7 +375,7 @@ def test_ppo_improves_the_return(cfg, tmp_path):
 def test_a_feature_held_constant_stays_small_when_it_first_changes():
     """An env-driven task observes its curriculum value, which sits still while mu = 0.
     Its first change (4 mm of platform) must reach the policy as a small input: with
-    brax's std floor (1e-6) it arrived as ~4000 and a CPU double jump's policy blew up."""
+    brax's std floor (1e-6) it arrived as ~650 and a CPU double jump's policy blew up."""
     from mjx_skills.brax_parts import running_statistics
 
     held, varied = jnp.full((64, 1), 0.05), jnp.linspace(-1.0, 1.0, 64)[:, None]
