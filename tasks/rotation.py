@@ -157,10 +157,15 @@ def make_rotation_task(
     def update_memory(m: Memory, robot: RobotState, p: Params) -> Memory:
         step_turn = turned(robot)
         rotation = m.rotation + step_turn
-        landed = (rotation >= FULL_TURN) & on_feet(robot)
+        max_rotation = jnp.maximum(m.max_rotation, rotation)
+        # on the feet after the full turn was reached, not while the running total is
+        # past it: a flip overshoots, then the landing pitches it back level, so the total
+        # settles just short of 2 pi (a CPU-trained backflip stood level for 1 s at
+        # 2 pi - 0.08 and counted 0/500)
+        landed = (max_rotation >= FULL_TURN) & on_feet(robot)
         return Memory(
             rotation=rotation,
-            max_rotation=jnp.maximum(m.max_rotation, rotation),
+            max_rotation=max_rotation,
             airborne_rotation=m.airborne_rotation + airborne_part(step_turn, on_ground(robot)),
             upright_steps=jnp.where(landed, m.upright_steps + 1, 0),
             heading=heading(robot),

@@ -133,11 +133,11 @@ def run_at_wall(robot: RobotState, m: Memory) -> jax.Array:
 def pitch_rate(robot: RobotState, m: Memory) -> jax.Array:
     rate = jnp.clip(backward_pitch_rate(robot), 0.0, MAX_PITCH_RATE)
     rate = flight_weighted(rate, on_floor(robot))
-    return jnp.where(m.touched_wall & (m.rotation < FULL_TURN), rate, 0.0)
+    return jnp.where(m.touched_wall & (m.max_rotation < FULL_TURN), rate, 0.0)
 
 
 def landing_upright(robot: RobotState, m: Memory) -> jax.Array:
-    return jnp.where(m.rotation >= FULL_TURN, uprightness(robot), 0.0)
+    return jnp.where(m.max_rotation >= FULL_TURN, uprightness(robot), 0.0)
 
 
 def reward(robot: RobotState, action: jax.Array, last_action: jax.Array, p: Params, m: Memory):
@@ -170,11 +170,14 @@ def update_memory(m: Memory, robot: RobotState, p: Params) -> Memory:
     touched = m.touched_wall | feet_on_wall(robot.contacts)
     turned = jnp.where(touched, backward_pitch_rate(robot) * CONTROL_DT, 0.0)
     rotation = m.rotation + turned
-    upright = jnp.where((rotation >= FULL_TURN) & on_feet(robot), m.upright_steps + 1, 0)
+    max_rotation = jnp.maximum(m.max_rotation, rotation)
+    # after the full turn was reached (max_rotation), not while the running total is past
+    # it: the landing pitches an overshoot back level, to just short of 2 pi (as the flips)
+    upright = jnp.where((max_rotation >= FULL_TURN) & on_feet(robot), m.upright_steps + 1, 0)
     return Memory(
         touched_wall=touched,
         rotation=rotation,
-        max_rotation=jnp.maximum(m.max_rotation, rotation),
+        max_rotation=max_rotation,
         airborne_rotation=m.airborne_rotation + airborne_part(turned, on_floor(robot)),
         upright_steps=upright,
         held=m.held | (upright >= HOLD_STEPS),

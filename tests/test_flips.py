@@ -228,6 +228,33 @@ def test_full_backflip_counts():
     assert float(m.max_rotation) == pytest.approx(2 * math.pi, rel=1e-4) and ok
 
 
+def overshoot_settled(task, axis: int, direction: float, hold: int = 60):
+    """A flip that overshoots 2 pi by 0.6 rad in the air, then (on its feet) turns back
+    0.68 rad over 20 steps and stands level: its running total ends 0.08 short of 2 pi."""
+    air = trajectory(axis, direction, 2 * math.pi + 0.6, land_upright=True, hold=0)
+    back_rate = -direction * 0.68 / (20 * DT)
+    settle = [
+        robot(0.25, quat(axis, direction * (0.6 - 0.034 * (i + 1))), _w(axis, back_rate), FEET_DOWN)
+        for i in range(20)
+    ]
+    stand = [robot(0.25, quat(axis, -direction * 0.08), contacts=FEET_DOWN)] * hold
+    rest = jax.tree.map(lambda *x: jnp.stack(x), *settle, *stand)
+    return jax.tree.map(lambda a, b: jnp.concatenate([a, b]), air, rest)
+
+
+@pytest.mark.parametrize(
+    "task, axis, direction", [(backflip.TASK, 1, -1.0), (barrel_roll.TASK, 0, 1.0)]
+)
+def test_a_flip_that_overshoots_and_settles_back_level_counts(task, axis, direction):
+    """The landing pitches (or rolls) an overshoot back: the running total ends short of
+    2 pi, the robot stands level, and that is a flip landed."""
+    m, ok = play(task, overshoot_settled(task, axis, direction))
+    assert float(m.rotation) == pytest.approx(2 * math.pi - 0.08, abs=1e-3)
+    assert ok
+    _, ok = play(task, overshoot_settled(task, axis, direction, hold=30))
+    assert not ok  # 0.3 s on the feet is still too short
+
+
 def test_half_flip_does_not_count():
     _, ok = play(backflip.TASK, trajectory(1, -1.0, math.pi, land_upright=False))
     assert not ok

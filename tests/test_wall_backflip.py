@@ -101,12 +101,18 @@ def test_backward_pitch_pays_only_after_the_wall():
     assert parts(back, TOUCHED)["pitch_rate"] == pytest.approx(8.0 * DT)
     assert parts(robot(pitch_rate=8.0), TOUCHED)["pitch_rate"] == 0.0  # forwards
     done = TOUCHED.replace(rotation=jnp.float32(WB.FULL_TURN + 0.1))
+    done = done.replace(max_rotation=done.rotation)
     assert parts(back, done)["pitch_rate"] == 0.0
+    settled = done.replace(rotation=jnp.float32(WB.FULL_TURN - 0.1))  # landed, pitched back
+    assert parts(back, settled)["pitch_rate"] == 0.0  # the turn was done: no second one
 
 
 def test_landing_upright_pays_after_the_turn():
     done = TOUCHED.replace(rotation=jnp.float32(WB.FULL_TURN + 0.1))
+    done = done.replace(max_rotation=done.rotation)
     assert parts(robot(), done)["landing_upright"] == pytest.approx(2.0 * DT)
+    settled = done.replace(rotation=jnp.float32(WB.FULL_TURN - 0.1))  # landed, pitched back
+    assert parts(robot(), settled)["landing_upright"] == pytest.approx(2.0 * DT)
     assert parts(robot(), TOUCHED)["landing_upright"] == 0.0
     assert parts(robot(pitch=2.5), done)["landing_upright"] == pytest.approx(0.0, abs=1e-7)
 
@@ -117,9 +123,12 @@ def test_landing_upright_pays_after_the_turn():
 FLOOR = tuple(range(len(WB.WALL_PAIRS), N))  # feet and calves on the floor
 
 
-def flip(turn=1.02 * WB.FULL_TURN, touch=True, land_on_back=False, hold=60, tumble=False):
+def flip(
+    turn=1.02 * WB.FULL_TURN, touch=True, land_on_back=False, hold=60, tumble=False, settle=0.0
+):
     """Run up, touch the wall, turn `turn` backwards in 60 steps (in the air, or with a
-    calf on the floor if `tumble`), then stand."""
+    calf on the floor if `tumble`), pitch `settle` rad forwards on the feet over 10 steps
+    (a landing that levels an overshoot out), then stand."""
     states = [robot(x=0.02 * i, vx=2.0) for i in range(60)]
     states.append(robot(x=1.3, vx=0.5, contacts=FEET if touch else ()))
     rate = turn / (60 * DT)
@@ -128,6 +137,10 @@ def flip(turn=1.02 * WB.FULL_TURN, touch=True, land_on_back=False, hold=60, tumb
         states.append(
             robot(x=1.3, z=0.5, pitch=-rate * DT * (i + 1), pitch_rate=-rate, contacts=grounded)
         )
+    states += [
+        robot(x=1.0, z=0.28, pitch=settle * (i + 1) / 10, pitch_rate=settle / (10 * DT))
+        for i in range(10 if settle else 0)
+    ]
     end_pitch = math.pi if land_on_back else 0.0
     states += [robot(x=1.0, z=0.28 if not land_on_back else 0.12, pitch=end_pitch)] * hold
     return states
@@ -144,6 +157,12 @@ def play(states, mu=1.0, terminated_at_end=False):
 def test_a_landed_unaided_wall_flip_counts():
     ok, m = play(flip())
     assert ok and float(m.max_rotation) == pytest.approx(1.02 * WB.FULL_TURN, rel=1e-3)
+
+
+def test_a_wall_flip_that_overshoots_and_settles_back_level_counts():
+    ok, m = play(flip(turn=WB.FULL_TURN + 0.3, settle=0.38))
+    assert float(m.rotation) == pytest.approx(WB.FULL_TURN - 0.08, abs=1e-3)
+    assert ok
 
 
 def test_what_does_not_count():
