@@ -10,12 +10,14 @@
 #   bash benchmarks/gpu_skills.sh --start TASK...   # install, launch detached, return
 #   bash benchmarks/gpu_skills.sh --wait SECONDS    # follow the log; collect once done
 # Needs the wheels in .wheels/ (bash ../shared/bench/gpu_wheels.sh .wheels) and runs from
-# the repo root. The copy there has no .git: write `git rev-parse --short HEAD > REVISION`
-# here first and carry it with .wheels, so skills.json names the commit it measured.
+# the repo root. The copy there has only the last landed .git under this session's tree:
+# write `git rev-parse --short HEAD > REVISION` here first and carry it with .wheels, so
+# skills.json names the commit it measured (MJX_SKILLS_REVISION, below).
 set -euo pipefail
 repo=$(pwd)
 log=/tmp/skills.log
 export PYTHONPATH=/tmp/site JAX_COMPILATION_CACHE_DIR=/tmp/jax_cache PYTHONUNBUFFERED=1
+[ -f REVISION ] && export MJX_SKILLS_REVISION=$(cat REVISION)
 
 install() {
   python3 -m pip install -q --upgrade --no-index --no-deps --no-compile --target /tmp/site .wheels/*.whl

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import pathlib
 import shlex
 import shutil
@@ -132,8 +133,12 @@ def run_one(spec: str, a: argparse.Namespace) -> dict:
 
 
 def code_revision() -> str | None:
-    """The commit the measured code is at: git's, or the REVISION file that travels with a
-    copy of the tree that has no .git (the GPU machine; see gpu_skills.sh)."""
+    """The commit the measured code is at: $MJX_SKILLS_REVISION where the caller set it,
+    else git's. gpu_skills.sh sets it from the REVISION file that travels with the tree:
+    the GPU machine's copy carries the last *landed* .git with this session's commits as
+    a working tree, so git there names the wrong commit (it said 8a93e60 for 8b64986)."""
+    if os.environ.get("MJX_SKILLS_REVISION"):
+        return os.environ["MJX_SKILLS_REVISION"]
     root = pathlib.Path(__file__).resolve().parent.parent
     try:
         done = subprocess.run(
@@ -141,12 +146,9 @@ def code_revision() -> str | None:
             capture_output=True,
             text=True,
         )
-        if done.returncode == 0:
-            return done.stdout.strip()
     except OSError:
-        pass
-    revision = root / "REVISION"
-    return revision.read_text().strip() if revision.exists() else None
+        return None
+    return done.stdout.strip() if done.returncode == 0 else None
 
 
 def merge(path: pathlib.Path, entries: list[dict]) -> list[dict]:
