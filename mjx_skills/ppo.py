@@ -377,7 +377,11 @@ def make_evaluator(env: Env, networks, num_envs: int):
     """Build a jitted evaluation: deterministic policy, one episode per env at a given mu.
 
     `evaluate(params, normalizer, mu, key) -> {return, success_rate, episode_length,
-    <the task's episode stats>}` (means over the episodes; e.g. `max_rotation`).
+    <the task's episode stats>}` (means over the episodes; e.g. `max_rotation`). `mu` is a
+    scalar, or a vector of M values: then `num_envs` envs per value step in one batch (the
+    same start states for each) and every mean is an [M] vector. One scan of M x num_envs
+    envs costs about what one of num_envs does on a GPU (a few hundred envs leave it
+    latency-bound), so training evaluates at the current mu and at mu = 1 in one call.
     Every episode ends within `episode_length` steps, so one scan of that length sees all.
     """
     make_policy = ppo_networks.make_inference_fn(networks)
@@ -386,9 +390,11 @@ def make_evaluator(env: Env, networks, num_envs: int):
     @jax.jit
     def evaluate(params, normalizer, mu, key):
         policy = make_policy((normalizer, params.policy), deterministic=True)
-        mu = per_env(mu, num_envs)
-        state = env.reset_batch(jax.random.split(key, num_envs), mu)
-        zeros = jnp.zeros(num_envs)
+        mus = jnp.atleast_1d(jnp.asarray(mu, jnp.float32))
+        groups, n = mus.shape[0], mus.shape[0] * num_envs
+        env_mu = jnp.repeat(mus, num_envs)
+        state = env.reset_batch(jnp.concatenate([jax.random.split(key, num_envs)] * groups), env_mu)
+        zeros = jnp.zeros(n)
         stats = {k: zeros for k in env.task.episode_stats(env.task.init_memory())}
         # per env: its first episode's return, length, success and stats
         first_episode = {"return": zeros, "episode_length": zeros, "success": zeros, **stats}
@@ -396,7 +402,7 @@ def make_evaluator(env: Env, networks, num_envs: int):
         def one_step(carry, _):
             state, finished, ep = carry
             action, _ = policy(state.obs, key)
-            state, out = env.step_batch(state, action, mu)
+            state, out = env.step_batch(state, action, env_mu)
             first = out.done & ~finished
             now = {
                 "return": out.episode_return,
@@ -409,7 +415,9 @@ def make_evaluator(env: Env, networks, num_envs: int):
 
         init = (state, zeros.astype(bool), first_episode)
         (_, _, ep), _ = jax.lax.scan(one_step, init, None, length=length)
-        means = {k: v.mean() for k, v in ep.items()}
+        means = {k: v.reshape(groups, num_envs).mean(axis=1) for k, v in ep.items()}
+        if jnp.ndim(mu) == 0:
+            means = {k: v[0] for k, v in means.items()}
         means["success_rate"] = means.pop("success")
         return means
 

@@ -68,12 +68,13 @@ class Run:
 
     def eval_row(self, state: ppo.TrainState) -> dict:
         key = jax.random.fold_in(jax.random.PRNGKey(self.config.seed + 1), state.iteration)
-        row = {}
-        current = float(jnp.mean(state.curriculum.mu))
-        for prefix, mu in (("eval", current), ("eval_mu1", 1.0)):  # same signature: one compile
-            m = jax.device_get(self.evaluate(state.params, state.normalizer, jnp.float32(mu), key))
-            row |= {f"{prefix}/{k}": float(v) for k, v in m.items()}
-        return row
+        mus = jnp.stack([jnp.mean(state.curriculum.mu), jnp.float32(1.0)])
+        m = jax.device_get(self.evaluate(state.params, state.normalizer, mus, key))
+        return {
+            f"{prefix}/{k}": float(v[i])
+            for i, prefix in enumerate(("eval", "eval_mu1"))
+            for k, v in m.items()
+        }
 
 
 @functools.lru_cache(maxsize=8)

@@ -32,6 +32,7 @@ import pytest
 from mjx_skills import checkpoint, logs, ppo
 from mjx_skills.checkpoint import CheckpointError
 from mjx_skills.config import PRESETS, override
+from mjx_skills.evaluate import load_run
 from mjx_skills.tasks import get_task
 from mjx_skills.train import Run, train
 
@@ -341,6 +342,21 @@ def test_eval_command_writes_eval_json(run_a, capsys):
     assert 0.0 <= result["success_rate"] <= 1.0
     assert 1 <= result["episode_length"] <= get_task("locomotion").episode_length
     (run_a / "eval.json").unlink()  # the run dir is shared with other tests
+
+
+def test_one_batched_evaluation_equals_one_per_mu(run_a):
+    """Training evaluates at the current mu and at mu = 1 in one batch (half the latency
+    on a GPU); each group's means are those of an evaluation at its mu alone."""
+    run, state, _ = load_run(run_a)
+    evaluate = ppo.make_evaluator(run.env, run.networks, 8)
+    key = jax.random.PRNGKey(3)
+    both = jax.device_get(evaluate(state.params, state.normalizer, jnp.asarray([0.0, 1.0]), key))
+    for i, mu in enumerate((0.0, 1.0)):
+        alone = jax.device_get(evaluate(state.params, state.normalizer, jnp.float32(mu), key))
+        assert set(alone) == set(both)
+        for k, v in alone.items():
+            assert both[k][i] == pytest.approx(float(v), rel=1e-5, abs=1e-6), (mu, k)
+    assert both["return"][0] != pytest.approx(both["return"][1])  # the groups differ
 
 
 @pytest.mark.parametrize(
