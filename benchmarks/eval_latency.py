@@ -13,16 +13,18 @@ barrel roll's evaluations (two scans of 200 steps at 256 envs, every 25 iteratio
 from __future__ import annotations
 
 import argparse
-import json
 import pathlib
 import time
 
 import jax
 import jax.numpy as jnp
+from throughput import write_result  # benchmarks/ is this script's sys.path[0]
 
 from mjx_skills import ppo
 from mjx_skills.config import PRESETS, override
 from mjx_skills.train import Run
+
+RESULTS = pathlib.Path(__file__).parent / "results"
 
 
 def seconds_per_call(fn, reps: int) -> tuple[float, float]:
@@ -43,7 +45,7 @@ def main() -> None:
     p.add_argument("--task", default="barrel_roll")
     p.add_argument("--eval-envs", type=int, default=256)
     p.add_argument("--reps", type=int, default=5)
-    p.add_argument("--out", type=pathlib.Path, default=pathlib.Path("eval_latency.json"))
+    p.add_argument("--out", type=pathlib.Path, default=RESULTS / "eval_latency.json")
     a = p.parse_args()
     preset = "gpu" if jax.default_backend() == "gpu" else "cpu"
     config = override(PRESETS[preset], task=a.task, eval_envs=a.eval_envs)
@@ -72,9 +74,7 @@ def main() -> None:
         "reps": a.reps,
         "command": f"python benchmarks/eval_latency.py --task {a.task} --eval-envs {a.eval_envs}",
     }
-    print(json.dumps(result, indent=1), flush=True)
-    a.out.parent.mkdir(parents=True, exist_ok=True)
-    a.out.write_text(json.dumps(result, indent=1) + "\n")
+    write_result(a.out, result)
 
 
 if __name__ == "__main__":
