@@ -90,6 +90,14 @@ def airborne_part(turned: jax.Array, grounded: jax.Array) -> jax.Array:
     return jnp.where(grounded, 0.0, turned)
 
 
+def on_feet_after_turn(max_rotation: jax.Array, robot: RobotState) -> jax.Array:
+    """On the feet once the full turn was reached (the episode's furthest rotation), not
+    only while the running total is past it: a flip overshoots, then the landing pitches
+    it back level, so the total settles just short of 2 pi (a CPU-trained backflip stood
+    level for 1 s at 2 pi - 0.08 and counted 0/500 when the total was checked)."""
+    return (max_rotation >= FULL_TURN) & on_feet(robot)
+
+
 def flipped(m: Memory) -> jax.Array:
     """A full turn is done, enough of it in flight to be a flip."""
     return (m.max_rotation >= FULL_TURN) & (m.airborne_rotation >= AIRBORNE_TURN)
@@ -158,11 +166,7 @@ def make_rotation_task(
         step_turn = turned(robot)
         rotation = m.rotation + step_turn
         max_rotation = jnp.maximum(m.max_rotation, rotation)
-        # on the feet after the full turn was reached, not while the running total is
-        # past it: a flip overshoots, then the landing pitches it back level, so the total
-        # settles just short of 2 pi (a CPU-trained backflip stood level for 1 s at
-        # 2 pi - 0.08 and counted 0/500)
-        landed = (max_rotation >= FULL_TURN) & on_feet(robot)
+        landed = on_feet_after_turn(max_rotation, robot)
         return Memory(
             rotation=rotation,
             max_rotation=max_rotation,

@@ -28,7 +28,7 @@ import jax.numpy as jnp
 from flax import struct
 
 from mjx_skills.curricula import wall_backflip as curriculum
-from mjx_skills.posture import on_feet, touching, trunk_clearance, uprightness
+from mjx_skills.posture import touching, trunk_clearance, uprightness
 from mjx_skills.rewards import forward_velocity, joint_torque_l2
 from mjx_skills.robot import GO1, RobotState
 from mjx_skills.task import CONTROL_DT, CurriculumSpec, Task, weighted_reward
@@ -38,6 +38,7 @@ from mjx_skills.tasks.rotation import (
     FULL_TURN,
     airborne_part,
     flight_weighted,
+    on_feet_after_turn,
 )
 
 EPISODE_LENGTH = 250  # 2.5 s: the run-up, the flip and 0.5 s on the feet
@@ -171,9 +172,7 @@ def update_memory(m: Memory, robot: RobotState, p: Params) -> Memory:
     turned = jnp.where(touched, backward_pitch_rate(robot) * CONTROL_DT, 0.0)
     rotation = m.rotation + turned
     max_rotation = jnp.maximum(m.max_rotation, rotation)
-    # after the full turn was reached (max_rotation), not while the running total is past
-    # it: the landing pitches an overshoot back level, to just short of 2 pi (as the flips)
-    upright = jnp.where((max_rotation >= FULL_TURN) & on_feet(robot), m.upright_steps + 1, 0)
+    upright = jnp.where(on_feet_after_turn(max_rotation, robot), m.upright_steps + 1, 0)
     return Memory(
         touched_wall=touched,
         rotation=rotation,
