@@ -157,20 +157,6 @@ def per_env(mu: jax.Array, n: int) -> jax.Array:
     return jnp.broadcast_to(jnp.asarray(mu, jnp.float32), (n,))
 
 
-def staggered(env_state: EnvState, key: jax.Array, episode_length: int) -> EnvState:
-    """Start each env's clock at a random step of its first episode, so envs leave phase.
-
-    Envs that all start at step 0 stay in step: a flip's episodes all end near the same
-    step, so each iteration's rollout would hold one phase of the motion for the whole
-    batch (the crouch in one update, the flight in the next) and every update would fit
-    that phase alone. Only the first episode is cut short (its `episode_length` counts
-    the offset), as legged_gym's `init_at_random_ep_len` does; nothing observes the clock.
-    """
-    n = env_state.steps.shape[0]
-    steps = jax.random.randint(key, (n,), 0, episode_length, env_state.steps.dtype)
-    return env_state.replace(steps=steps)
-
-
 def init_train_state(
     env: Env, networks, optimizer, cfg: PPOConfig, curriculum, key: jax.Array
 ) -> TrainState:
@@ -182,7 +168,6 @@ def init_train_state(
     )
     mu = per_env(curriculum.mu, cfg.num_envs)
     env_state = env.reset_batch(jax.random.split(k_env, cfg.num_envs), mu)
-    env_state = staggered(env_state, jax.random.fold_in(k_env, 1), env.task.episode_length)
     return TrainState(
         params=params,
         opt_state=optimizer.init(params),

@@ -129,25 +129,6 @@ def damage(step_dir, mode: str) -> None:
         raise ValueError(mode)
 
 
-# --- staggered starts ----------------------------------------------------------------------
-
-
-def test_envs_start_at_staggered_steps_of_their_first_episode(template):
-    """A fresh state's env clocks are spread over the episode, not all at step 0."""
-    length = get_task("locomotion").episode_length
-    steps = np.asarray(template.env_state.steps)
-    assert steps.dtype == np.int32 and steps.min() >= 0 and steps.max() < length
-    assert len(set(steps.tolist())) > len(steps) // 2  # 16 envs over 500 steps: few ties
-    many = ppo.staggered(template.env_state, jax.random.key(3), length)  # same shapes
-    wide = template.env_state.replace(steps=jnp.zeros(20_000, jnp.int32))
-    spread = np.asarray(ppo.staggered(wide, jax.random.key(3), 200).steps)
-    assert spread.min() == 0 and spread.max() == 199
-    assert np.bincount(spread, minlength=200).min() > 50  # ~100 per step, uniform
-    assert abs(spread.mean() - 99.5) < 2.0
-    # only the clock moves: the physics is the fresh episode's
-    assert_bit_identical(many.physics, template.env_state.physics, "physics")
-
-
 # --- checkpoint round trip and exact resume ----------------------------------------------
 
 
