@@ -18,6 +18,7 @@ import shutil
 import signal
 import time
 from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
 
 import jax
 import jax.numpy as jnp
@@ -66,10 +67,24 @@ class Run:
         """Meta fields a checkpoint must match to be resumed by this run."""
         return {"task": self.config.task, "config": _structural(self.config)}
 
+    def _evaluate(self, params, normalizer, mu: jax.Array, iteration: jax.Array) -> dict:
+        """The evaluation at the current mu and at mu = 1, in one batched call."""
+        key = jax.random.fold_in(jax.random.PRNGKey(self.config.seed + 1), iteration)
+        mus = jnp.stack([jnp.mean(mu), jnp.float32(1.0)])
+        return self.evaluate(params, normalizer, mus, key)
+
+    def evaluator_warmup(self, state: ppo.TrainState) -> Callable[[], None]:
+        """A call that evaluates a copy of `state` once and drops the numbers. Run on a
+        worker thread at the start, it compiles the evaluator while the first iterations
+        run, not at the first evaluation (16 s on an H100 for a flip, 5 % of its 5-minute
+        run). A copy, made here: the iteration donates the state's buffers."""
+        args = (state.params, state.normalizer, state.curriculum.mu, state.iteration)
+        args = jax.tree.map(jnp.copy, args)
+        return lambda: jax.block_until_ready(self._evaluate(*args))
+
     def eval_row(self, state: ppo.TrainState) -> dict:
-        key = jax.random.fold_in(jax.random.PRNGKey(self.config.seed + 1), state.iteration)
-        mus = jnp.stack([jnp.mean(state.curriculum.mu), jnp.float32(1.0)])
-        m = jax.device_get(self.evaluate(state.params, state.normalizer, mus, key))
+        args = (state.params, state.normalizer, state.curriculum.mu, state.iteration)
+        m = jax.device_get(self._evaluate(*args))
         return {
             f"{prefix}/{k}": float(v[i])
             for i, prefix in enumerate(("eval", "eval_mu1"))
@@ -264,7 +279,8 @@ def train(
             ) from None
 
     try:
-        with stop_on_signals() as flag:
+        with stop_on_signals() as flag, ThreadPoolExecutor(1) as worker:
+            warming = worker.submit(run.evaluator_warmup(state))
             it = start
             while it < total:
                 t0 = time.perf_counter()
@@ -297,6 +313,7 @@ def train(
                 )
                 score = None
                 if (config.eval_every and it % config.eval_every == 0) or last:
+                    warming.result()  # compiled (and any error it raised, raised here)
                     row |= run.eval_row(state)
                     score = target_score(row)
                 log.write(row)

@@ -129,6 +129,20 @@ def damage(step_dir, mode: str) -> None:
         raise ValueError(mode)
 
 
+# --- evaluation ----------------------------------------------------------------------------
+
+
+def test_the_evaluator_compiles_once_with_its_warmup(cfg, tmp_path):
+    """The evaluation compiled on the worker thread at the start is the one the loop
+    calls (same signature: no second compile), and the copy it evaluates survives the
+    iteration donating the state's buffers."""
+    run = Run.build(cfg)
+    run.evaluate.clear_cache()
+    row = train(cfg, tmp_path / "run", say=quiet, stop_after=2)  # evaluates at the end
+    assert np.isfinite(row["eval_mu1/return"])
+    assert run.evaluate._cache_size() == 1
+
+
 # --- checkpoint round trip and exact resume ----------------------------------------------
 
 
