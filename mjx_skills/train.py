@@ -4,6 +4,7 @@ Everything per step happens inside `ppo.make_iteration`; this module only orches
 between iterations. SIGINT and SIGTERM stop the run at the next iteration boundary with a
 final checkpoint, so Ctrl-C never loses more than the iteration in flight. Each
 evaluation that beats the best score at mu = 1 so far also saves the state to `best/`.
+The evaluator is compiled on a worker thread while the first iterations run.
 """
 
 from __future__ import annotations
