@@ -68,6 +68,11 @@ class Run:
         """Meta fields a checkpoint must match to be resumed by this run."""
         return {"task": self.config.task, "config": _structural(self.config)}
 
+    @staticmethod
+    def _eval_inputs(state: ppo.TrainState) -> tuple:
+        """What an evaluation of `state` reads: params, normaliser, mu, iteration."""
+        return state.params, state.normalizer, state.curriculum.mu, state.iteration
+
     def _evaluate(self, params, normalizer, mu: jax.Array, iteration: jax.Array) -> dict:
         """The evaluation at the current mu and at mu = 1, in one batched call."""
         key = jax.random.fold_in(jax.random.PRNGKey(self.config.seed + 1), iteration)
@@ -79,13 +84,11 @@ class Run:
         worker thread at the start, it compiles the evaluator while the first iterations
         run, not at the first evaluation (16 s on an H100 for a flip, 5 % of its 5-minute
         run). A copy, made here: the iteration donates the state's buffers."""
-        args = (state.params, state.normalizer, state.curriculum.mu, state.iteration)
-        args = jax.tree.map(jnp.copy, args)
+        args = jax.tree.map(jnp.copy, self._eval_inputs(state))
         return lambda: jax.block_until_ready(self._evaluate(*args))
 
     def eval_row(self, state: ppo.TrainState) -> dict:
-        args = (state.params, state.normalizer, state.curriculum.mu, state.iteration)
-        m = jax.device_get(self._evaluate(*args))
+        m = jax.device_get(self._evaluate(*self._eval_inputs(state)))
         return {
             f"{prefix}/{k}": float(v[i])
             for i, prefix in enumerate(("eval", "eval_mu1"))
