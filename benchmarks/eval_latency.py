@@ -20,7 +20,6 @@ import jax
 import jax.numpy as jnp
 from throughput import write_result  # benchmarks/ is this script's sys.path[0]
 
-from mjx_skills import ppo
 from mjx_skills.config import PRESETS, override
 from mjx_skills.train import Run
 
@@ -51,7 +50,7 @@ def main() -> None:
     config = override(PRESETS[preset], task=a.task, eval_envs=a.eval_envs)
     run = Run.build(config)
     state = run.initial_state()
-    evaluate = ppo.make_evaluator(run.env, run.networks, a.eval_envs)
+    evaluate = run.evaluate  # built for config.eval_envs envs per mu
     key = jax.random.PRNGKey(0)
 
     def two_calls():
