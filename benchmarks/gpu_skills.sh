@@ -8,67 +8,87 @@
 #             bash benchmarks/gpu_skills.sh fig7 [fig7.py flags]
 # Longer than one call (the device's 10-minute limit), on a machine kept warm:
 #   bash benchmarks/gpu_skills.sh --start TASK...   # install, launch detached, return
-#   bash benchmarks/gpu_skills.sh --wait SECONDS    # follow the log; collect once done
+#   bash benchmarks/gpu_skills.sh --wait SECONDS    # follow the logs; collect once all done
+# Several detached jobs share the GPU when each has a name (SKILLS_JOB, default `skills`):
+#   SKILLS_JOB=lr1e-3 bash benchmarks/gpu_skills.sh --start backflip --set ppo.learning_rate=1e-3
+# Each job's log, runs and results live under /tmp/jobs/NAME/ and come back as $OUT/NAME/.
+# GPU memory then grows on demand (no preallocation) so the jobs fit side by side; their
+# times are each other's contention, an upper bound on a run alone.
 # Needs the wheels in .wheels/ (bash ../shared/bench/gpu_wheels.sh .wheels) and runs from
 # the repo root. The copy there has only the last landed .git under this session's tree:
 # write `git rev-parse --short HEAD > REVISION` here first and carry it with .wheels, so
 # skills.json names the commit it measured (MJX_SKILLS_REVISION, below).
 set -euo pipefail
 repo=$(pwd)
-log=/tmp/skills.log
+job=${SKILLS_JOB:-skills}
+jobs=/tmp/jobs
+dir=$jobs/$job
+log=$dir/log
 export PYTHONPATH=/tmp/site JAX_COMPILATION_CACHE_DIR=/tmp/jax_cache PYTHONUNBUFFERED=1
 [ -f REVISION ] && export MJX_SKILLS_REVISION=$(cat REVISION)
 
 install() {
+  mkdir -p "$dir/results"
+  [ -f benchmarks/results/skills.json ] && cp benchmarks/results/skills.json "$dir/results/"
+  [ -f /tmp/site/.installed ] && return 0  # an earlier job on this machine installed it
   python3 -m pip install -q --upgrade --no-index --no-deps --no-compile --target /tmp/site .wheels/*.whl
   python3 -m pip install -q --upgrade --no-index --no-deps --no-build-isolation --target /tmp/site .
   nvidia-smi --query-gpu=name,memory.total --format=csv,noheader
-  mkdir -p /tmp/results
-  [ -f benchmarks/results/skills.json ] && cp benchmarks/results/skills.json /tmp/results/
-  return 0
+  touch /tmp/site/.installed
 }
 
 train() {  # run from outside the repo: the checkout's mjx_skills/ would shadow the install
   if [ "${1:-}" = fig7 ]; then
     shift
-    (cd /tmp && python3 "$repo/benchmarks/fig7.py" "$@" --sweep-dir /tmp/skills/fig7 \
-      --out-dir /tmp/results)
+    (cd /tmp && python3 "$repo/benchmarks/fig7.py" "$@" --sweep-dir "$dir/runs/fig7" \
+      --out-dir "$dir/results")
   else
-    (cd /tmp && python3 "$repo/benchmarks/skills.py" "$@" --runs-dir /tmp/skills \
-      --out /tmp/results/skills.json)
+    (cd /tmp && python3 "$repo/benchmarks/skills.py" "$@" --runs-dir "$dir/runs" \
+      --out "$dir/results/skills.json")
   fi
 }
 
-collect() {
-  cp /tmp/results/* "$OUT/" 2>/dev/null || true
-  [ -f "$log" ] && cp "$log" "$OUT/"
-  for d in /tmp/skills/*/; do
-    [ -d "$d" ] || continue
-    t=$(basename "$d")
-    if [ -f "$d/sweep.json" ]; then  # a study: its metrics, not its checkpoints
-      tar czf "$OUT/sweep_$t.tgz" -C /tmp/skills --exclude=checkpoints --exclude=best "$t"
-      continue
-    fi
-    # the newest rolling checkpoint and best/ (a file comes back only under 16 MiB)
-    older=$(ls "$d/checkpoints" 2>/dev/null | grep -E '^[0-9]+$' | sort -n | head -n -1 || true)
-    tar czf "$OUT/run_$t.tgz" -C /tmp/skills $(printf -- "--exclude=$t/checkpoints/%s " $older) "$t"
+collect() {  # every job's results, log and runs, as $OUT/JOB/
+  for j in "$jobs"/*/; do
+    name=$(basename "$j") out=$OUT/$(basename "$j")
+    mkdir -p "$out"
+    cp "$j"results/* "$j"log "$out/" 2>/dev/null || true
+    for d in "$j"runs/*/; do
+      [ -d "$d" ] || continue
+      t=$(basename "$d")
+      if [ -f "$d/sweep.json" ]; then  # a study: its metrics, not its checkpoints
+        tar czf "$out/sweep_$t.tgz" -C "$j"runs --exclude=checkpoints --exclude=best "$t"
+        continue
+      fi
+      # the newest rolling checkpoint and best/ (a file comes back only under 16 MiB)
+      older=$(ls "$d/checkpoints" 2>/dev/null | grep -E '^[0-9]+$' | sort -n | head -n -1 || true)
+      tar czf "$out/run_$t.tgz" -C "$j"runs $(printf -- "--exclude=$t/checkpoints/%s " $older) "$t"
+    done
   done
+}
+
+all_done() {  # every started job's log ends with DONE
+  for l in "$jobs"/*/log; do grep -q '^DONE' "$l" || return 1; done
 }
 
 case "${1:-}" in
   --start)
     shift
     install
-    setsid nohup bash -c "$(declare -f train); repo=$repo; train $*; echo DONE \$?" \
+    export XLA_PYTHON_CLIENT_PREALLOCATE=false  # room for the other jobs
+    setsid nohup bash -c "$(declare -f train); repo=$repo dir=$dir; train $*; echo DONE \$?" \
       >"$log" 2>&1 </dev/null &
     sleep 5 && cat "$log"
     ;;
   --wait)
     end=$((SECONDS + ${2:-540}))
-    while [ $SECONDS -lt $end ] && ! grep -q '^DONE' "$log"; do sleep 10; done
-    grep -v '^\[.*\] it ' "$log" | tail -n 40 || true
-    tail -n 3 "$log"
-    collect  # what is done so far, also when the job still runs
+    while [ $SECONDS -lt $end ] && ! all_done; do sleep 10; done
+    for l in "$jobs"/*/log; do
+      echo "== $l"
+      grep -v '^\[.*\] it ' "$l" | tail -n 12 || true
+      tail -n 2 "$l"
+    done
+    collect  # what is done so far, also when a job still runs
     ;;
   *)
     install

@@ -6,6 +6,7 @@ final checkpoint and the run's best one (see train.py) are evaluated.
     python benchmarks/skills.py backflip barrel_roll            # the default time budgets
     python benchmarks/skills.py running_jump --minutes 15 --seed 1
     python benchmarks/skills.py backflip running_jump=11   # TASK=MINUTES: that task's budget
+    python benchmarks/skills.py backflip --set ppo.learning_rate=1e-3   # any config field
 
 Each run stops at its time budget (the issue's targets: flips 5 min, running jump 15,
 double jump and wall backflip 30) or its step budget, with a checkpoint; the run dirs
@@ -15,6 +16,7 @@ stay under --runs-dir for `mjx-skills render` and `mjx-skills eval`.
 from __future__ import annotations
 
 import argparse
+import ast
 import json
 import os
 import pathlib
@@ -55,6 +57,18 @@ def parse_task(spec: str) -> tuple[str, float | None]:
     return task, float(minutes) if minutes else None
 
 
+def parse_setting(spec: str) -> tuple[str, object]:
+    """`ppo.learning_rate=1e-3` as ("ppo.learning_rate", 0.001): the value as a Python
+    literal where it reads as one (numbers, True), else the text ("large")."""
+    name, sep, text = spec.partition("=")
+    if not sep or not name:
+        raise argparse.ArgumentTypeError(f"expected NAME=VALUE, got {spec!r}")
+    try:
+        return name, ast.literal_eval(text)
+    except (ValueError, SyntaxError):
+        return name, text
+
+
 def progress_line(task: str, row: dict) -> str:
     """One short line per reported iteration: enough to follow a run from a log tail."""
 
@@ -84,6 +98,7 @@ def run_one(spec: str, a: argparse.Namespace) -> dict:
         total_steps=a.steps,
         max_minutes=minutes,
         **{"ppo.num_envs": a.num_envs},
+        **dict(a.settings),
     )
     run_dir = a.runs_dir / task
     if run_dir.exists():
@@ -106,6 +121,7 @@ def run_one(spec: str, a: argparse.Namespace) -> dict:
         command += f" --num-envs {a.num_envs}"
     if a.preset != "gpu":
         command += f" --preset {a.preset}"
+    command += "".join(f" --set {name}={value}" for name, value in a.settings)
     return {
         "task": task,
         "device": jax.devices()[0].device_kind,
@@ -127,6 +143,7 @@ def run_one(spec: str, a: argparse.Namespace) -> dict:
         "env_steps": rows[-1]["env_steps"],
         "seed": a.seed,
         "num_envs": config.ppo.num_envs,
+        "settings": dict(a.settings),
         "command": command,
         "commit": code_revision(),
     }
@@ -166,6 +183,15 @@ def main() -> None:
     p.add_argument("--num-envs", type=int, dest="num_envs")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--preset", default="gpu", choices=sorted(PRESETS))
+    p.add_argument(
+        "--set",
+        type=parse_setting,
+        action="append",
+        default=[],
+        dest="settings",
+        metavar="NAME=VALUE",
+        help="a config field for every task, e.g. ppo.num_epochs=8 (repeatable)",
+    )
     p.add_argument("--episodes", type=int, default=1000)
     p.add_argument("--report-every", type=int, default=25, help="iterations between log lines")
     p.add_argument("--runs-dir", type=pathlib.Path, default=pathlib.Path("runs/skills"))
