@@ -45,10 +45,19 @@ RESULTS = pathlib.Path(__file__).parent / "results"
 
 def minutes_to_mu_1(rows: list[dict]) -> float | None:
     """Wall minutes at the first iteration that ended with mu = 1 (None: never)."""
-    for r in rows:
-        if r["mu"] >= 1.0 - 1e-6:
-            return round(r["wall_s"] / 60.0, 2)
-    return None
+    first = milestones(rows)["mu_1"]
+    return first and first["minutes"]
+
+
+def milestones(rows: list[dict]) -> dict[str, dict | None]:
+    """The first iteration (and its wall minutes) where mu left 0 and where it reached 1.
+    Iterations, not minutes, compare runs that shared a GPU (gpu_skills.sh's named jobs)."""
+
+    def first(reached) -> dict | None:
+        row = next((r for r in rows if reached(r["mu"])), None)
+        return row and {"iteration": row["iteration"], "minutes": round(row["wall_s"] / 60.0, 2)}
+
+    return {"mu_first_step": first(lambda mu: mu > 0.0), "mu_1": first(lambda mu: mu >= 1.0 - 1e-6)}
 
 
 def parse_task(spec: str) -> tuple[str, float | None]:
@@ -139,6 +148,8 @@ def run_one(spec: str, a: argparse.Namespace) -> dict:
             "mu": round(best_row["mu"], 4),
         },
         "minutes_to_mu_1": minutes_to_mu_1(rows),
+        "milestones": milestones(rows),
+        "iterations": rows[-1]["iteration"],
         "minutes_total": round(rows[-1]["wall_s"] / 60.0, 2),
         "env_steps": rows[-1]["env_steps"],
         "seed": a.seed,
