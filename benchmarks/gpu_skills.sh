@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # Train and evaluate skills on the GPU machine (benchmarks/skills.py) and copy skills.json,
-# the curriculum PNGs and each run dir (tgz, for render/eval here) to $OUT. With `fig7`
+# the curriculum PNGs and each run dir (tgz, for render/eval here) to $OUT/JOB/ (JOB:
+# below; `skills` unless named). With `fig7`
 # first, run the Fig. 7 study instead (benchmarks/fig7.py; its sweep comes back without
 # checkpoints).
 #
