@@ -90,6 +90,12 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--minibatches", type=_positive_int)
     t.add_argument("--epochs", type=_positive_int)
     t.add_argument("--learning-rate", type=_finite_float, dest="learning_rate")
+    t.add_argument(
+        "--desired-kl",
+        type=_finite_float,
+        dest="desired_kl",
+        help="adapt the learning rate to this KL per minibatch (0: fixed rate)",
+    )
     t.add_argument("--eval-every", type=_nonneg_int, dest="eval_every", help="iterations")
     t.add_argument("--checkpoint-every", type=_positive_int, dest="checkpoint_every")
     t.add_argument("--filter-cutoff", type=_finite_float, dest="filter_cutoff", help="Hz, < 7.5")
@@ -220,6 +226,7 @@ def _train_config(args):
         "ppo.num_minibatches": args.minibatches,
         "ppo.num_epochs": args.epochs,
         "ppo.learning_rate": args.learning_rate,
+        "ppo.desired_kl": args.desired_kl,
         "ppo.network": args.net,
         "env.obs": args.obs,
         "env.impl": args.impl,

@@ -42,6 +42,11 @@ MAX_LAYER = 65_536
 # change of 4 mm then reached the policy as ~650: a CPU-trained double jump's KL jumped to 10^11
 # in the update after mu first moved, and the policy collapsed to standing still.
 OBS_STD_MIN = 1e-2
+# The KL-adaptive learning rate (`desired_kl` > 0), rsl_rl's schedule: after each
+# minibatch, divide the rate by LR_FACTOR when the minibatch's KL exceeds twice the
+# target, multiply by it below half the target, and keep it within LR_RANGE.
+LR_FACTOR = 1.5
+LR_RANGE = (1e-5, 1e-2)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -50,7 +55,12 @@ class PPOConfig:
     unroll_length: int = 20
     num_minibatches: int = 32
     num_epochs: int = 4
-    learning_rate: float = 3e-4
+    learning_rate: float = 3e-4  # the fixed rate, or the adaptive rate's start
+    # > 0: adapt the learning rate to this KL per minibatch (see LR_FACTOR); 0: fixed.
+    # On the CPU the backflip found its turn 3.5x sooner at lr 1e-3 than at 3e-4 but did
+    # not hold the landing (benchmarks/results/learning_rate_cpu.json): a rate that can
+    # rise early and fall late is the remedy rsl_rl's legged robots use.
+    desired_kl: float = 0.0
     entropy_cost: float = 1e-2
     discount: float = 0.99  # 1 s horizon at 100 Hz
     gae_lambda: float = 0.95
@@ -98,6 +108,10 @@ class PPOConfig:
             v = getattr(self, name)
             if not 0.0 < v <= 1.0:
                 raise ValueError(f"{name} must be in (0, 1], got {v}")
+        if not 0.0 <= self.desired_kl <= 1.0:
+            raise ValueError(
+                f"desired_kl must be in [0, 1] (0: a fixed rate), got {self.desired_kl}"
+            )
         if not (self.entropy_cost >= 0.0 and self.max_grad_norm > 0.0 and self.reward_scaling > 0):
             raise ValueError("entropy_cost must be >= 0, max_grad_norm and reward_scaling > 0")
         self.hidden_layers  # noqa: B018  (raises on a bad network spec)
@@ -130,7 +144,23 @@ def make_networks(env: Env, cfg: PPOConfig) -> ppo_networks.PPONetworks:
 
 
 def make_optimizer(cfg: PPOConfig) -> optax.GradientTransformation:
-    return optax.chain(optax.clip_by_global_norm(cfg.max_grad_norm), optax.adam(cfg.learning_rate))
+    """Clipped Adam. With `desired_kl` the rate lives in the optimizer state
+    (`opt_state.hyperparams["learning_rate"]`), where `sgd` adapts it."""
+
+    def clipped_adam(learning_rate):
+        return optax.chain(optax.clip_by_global_norm(cfg.max_grad_norm), optax.adam(learning_rate))
+
+    if cfg.desired_kl > 0.0:
+        return optax.inject_hyperparams(clipped_adam)(learning_rate=cfg.learning_rate)
+    return clipped_adam(cfg.learning_rate)
+
+
+def adapt_learning_rate(rate: jax.Array, kl: jax.Array, desired_kl: float) -> jax.Array:
+    """The next minibatch's rate: lower after a step that moved the policy too far (KL
+    over twice the target), higher after one that barely moved it (under half)."""
+    rate = jnp.where(kl > 2.0 * desired_kl, rate / LR_FACTOR, rate)
+    rate = jnp.where(kl < 0.5 * desired_kl, rate * LR_FACTOR, rate)
+    return jnp.clip(rate, *LR_RANGE).astype(jnp.float32)
 
 
 def make_mesh(devices=None) -> Mesh:
@@ -281,6 +311,12 @@ def sgd(loss_fn, optimizer, params, opt_state, normalizer, data, key, cfg: PPOCo
         )
         grads = jax.lax.pmean(grads, AXIS)
         updates, opt_state = optimizer.update(grads, opt_state, params)
+        if cfg.desired_kl > 0.0:  # the same KL, so the same rate, on every device
+            rate = opt_state.hyperparams["learning_rate"]
+            metrics = metrics | {"learning_rate": rate}
+            kl = jax.lax.pmean(metrics["kl_mean"], AXIS)
+            hyperparams = {"learning_rate": adapt_learning_rate(rate, kl, cfg.desired_kl)}
+            opt_state = opt_state._replace(hyperparams=hyperparams)
         return (optax.apply_updates(params, updates), opt_state, key), metrics
 
     def epoch(carry, _):

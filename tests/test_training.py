@@ -402,6 +402,75 @@ def test_ppo_improves_the_return(cfg, tmp_path):
     assert gains["reward"] > 0.0015, gains
 
 
+@pytest.mark.parametrize(
+    "kl, factor",
+    [(0.05, 1 / ppo.LR_FACTOR), (0.001, ppo.LR_FACTOR), (0.01, 1.0), (0.019, 1.0), (0.0051, 1.0)],
+)
+def test_the_adaptive_rate_falls_above_twice_the_target_kl_and_rises_below_half(kl, factor):
+    rate = ppo.adapt_learning_rate(jnp.float32(1e-3), jnp.float32(kl), desired_kl=0.01)
+    assert float(rate) == pytest.approx(1e-3 * factor, rel=1e-6)
+
+
+def test_the_adaptive_rate_stays_within_its_range():
+    low, high = ppo.LR_RANGE
+    rate = ppo.adapt_learning_rate(jnp.float32(high), jnp.float32(0.0), 0.01)
+    assert float(rate) == pytest.approx(high)
+    rate = ppo.adapt_learning_rate(jnp.float32(low), jnp.float32(1.0), 0.01)
+    assert float(rate) == pytest.approx(low)
+
+
+def _sgd_on_a_toy_loss(cfg: ppo.PPOConfig, kl: float):
+    """`ppo.sgd` on a quadratic loss whose every minibatch reports KL `kl`."""
+    from jax.sharding import PartitionSpec as P
+
+    optimizer = ppo.make_optimizer(cfg)
+    params = {"w": jnp.ones(3)}
+
+    def loss_fn(params, normalizer, minibatch, key):
+        loss = jnp.sum(jnp.square(params["w"] - minibatch["x"].mean(axis=0)))
+        return loss, {"kl_mean": minibatch["kl"].mean()}
+
+    data = {"x": jnp.zeros((8, 3)), "kl": jnp.full((8,), kl)}
+
+    def run(params, opt_state, data, key):
+        return ppo.sgd(loss_fn, optimizer, params, opt_state, None, data, key, cfg)
+
+    mesh = ppo.make_mesh(jax.devices()[:1])
+    sharded = jax.shard_map(run, mesh=mesh, in_specs=P(), out_specs=P(), check_vma=False)
+    return jax.jit(sharded)(params, optimizer.init(params), data, jax.random.key(0))
+
+
+@pytest.mark.parametrize("kl, factor", [(0.001, ppo.LR_FACTOR), (0.05, 1 / ppo.LR_FACTOR)])
+def test_sgd_adapts_the_rate_after_every_minibatch(kl, factor):
+    """4 minibatches x 2 epochs: 8 steps, each at the rate the previous one left."""
+    cfg = ppo.PPOConfig(num_envs=8, num_minibatches=4, num_epochs=2, desired_kl=0.01)
+    _, opt_state, metrics = _sgd_on_a_toy_loss(cfg, kl)
+    rates = cfg.learning_rate * factor ** np.arange(8)
+    assert float(opt_state.hyperparams["learning_rate"]) == pytest.approx(rates[-1] * factor)
+    assert float(metrics["learning_rate"]) == pytest.approx(rates.mean(), rel=1e-5)
+
+
+def test_a_fixed_rate_keeps_plain_adam_state():
+    """desired_kl = 0 (the default): no rate in the optimizer state, so the checkpoints
+    of runs made before the adaptive rate existed still restore."""
+    cfg = ppo.PPOConfig(num_envs=8, num_minibatches=4, num_epochs=2)
+    _, opt_state, metrics = _sgd_on_a_toy_loss(cfg, 0.001)
+    assert not hasattr(opt_state, "hyperparams") and "learning_rate" not in metrics
+
+
+def test_training_logs_the_adaptive_rate(cfg, tmp_path):
+    """Through the real PPO loss (its `kl_mean`) and the jitted iteration."""
+    adaptive = override(
+        cfg, total_steps=2 * cfg.ppo.env_steps_per_iteration, **{"ppo.desired_kl": 0.01}
+    )
+    row = train(adaptive, tmp_path, say=quiet)
+    low, high = ppo.LR_RANGE
+    rates = [r["loss/learning_rate"] for r in logs.read_metrics(tmp_path)]
+    assert len(rates) == 2 and all(low <= r <= high for r in rates), rates
+    assert rates[0] != pytest.approx(cfg.ppo.learning_rate), rates  # it moved
+    assert np.isfinite(row["loss/kl_mean"])
+
+
 def test_a_feature_held_constant_stays_small_when_it_first_changes():
     """An env-driven task observes its curriculum value, which sits still while mu = 0.
     Its first change (4 mm of platform) must reach the policy as a small input: with
