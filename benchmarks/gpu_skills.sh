@@ -51,7 +51,7 @@ train() {  # run from outside the repo: the checkout's mjx_skills/ would shadow 
 
 collect() {  # every job's results, log and runs, as $OUT/JOB/
   for j in "$jobs"/*/; do
-    name=$(basename "$j") out=$OUT/$(basename "$j")
+    out=$OUT/$(basename "$j")
     mkdir -p "$out"
     cp "$j"results/* "$j"log "$out/" 2>/dev/null || true
     for d in "$j"runs/*/; do

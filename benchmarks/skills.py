@@ -106,8 +106,7 @@ def run_one(spec: str, a: argparse.Namespace) -> dict:
         seed=a.seed,
         total_steps=a.steps,
         max_minutes=minutes,
-        **{"ppo.num_envs": a.num_envs},
-        **dict(a.settings),
+        **({"ppo.num_envs": a.num_envs} | dict(a.settings)),  # --set ppo.num_envs=N wins
     )
     run_dir = a.runs_dir / task
     if run_dir.exists():
