@@ -40,7 +40,11 @@ MAX_SPEED = 3.0  # m/s: forward speed beyond this earns no more
 MAX_TILT = 1.0  # rad between the trunk's up axis and the world's
 LANE_HALF_WIDTH = 1.0  # m: the run-up lane; the obstacle is wider, so it cannot be avoided
 HOLD_STEPS = 100  # 1 s on the feet after landing
-TERMINATION_PENALTY = 5.0
+# A fall costs 2, as in locomotion. With 5 a CPU run (128 envs, seed 0) first learned to
+# stand still and ran at 0.18 m/s after 500 iterations; with 2 it ran at 0.79 m/s
+# (benchmarks/results/skills_cpu_probes.json). A fall also forfeits the rest of the
+# episode's forward-velocity reward, so it stays the worse outcome.
+TERMINATION_PENALTY = 2.0
 
 # the pairs of assets/scene_obstacle.xml the task reads, in this order
 OBSTACLE_PAIRS = GO1.pairs_with("obstacle")  # trunk, 4 feet, 4 calves
