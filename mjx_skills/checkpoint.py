@@ -192,14 +192,14 @@ def _quiet_restore():
         yield
 
 
-def _differences(saved: dict, expected: dict) -> list[str]:
-    """'key: checkpoint X, this run Y' for each flattened key that differs."""
+def _differences(saved: dict, expected: dict, absent_as: dict | None = None) -> list[str]:
+    """'key: checkpoint X, this run Y' for each flattened key that differs. A key missing
+    from `saved` reads as its value in `absent_as` (a field added since that checkpoint)."""
     # compared as JSON sees them (the meta was saved as JSON: tuples come back as lists)
-    a, b = (flatten(json.loads(json.dumps(d))) for d in (saved, expected))
+    a, b, d = (flatten(json.loads(json.dumps(x))) for x in (saved, expected, absent_as or {}))
+    a = {k: a.get(k, d.get(k)) for k in set(a) | set(b)}
     return [
-        f"{k}: checkpoint {a.get(k)!r}, this run {b.get(k)!r}"
-        for k in sorted(set(a) | set(b))
-        if a.get(k) != b.get(k)
+        f"{k}: checkpoint {a[k]!r}, this run {b.get(k)!r}" for k in sorted(a) if a[k] != b.get(k)
     ]
 
 
@@ -213,10 +213,13 @@ def restore_latest(
     template: Any,
     expect: dict | None = None,
     folder: str = CHECKPOINT_DIR,
+    absent_as: dict | None = None,
 ) -> Restored:
     """Restore the newest readable checkpoint in `folder` whose meta matches `expect`.
 
-    `template` is a state of the right structure (host or device arrays). A checkpoint
+    `template` is a state of the right structure (host or device arrays). A key of
+    `expect` that an older checkpoint's meta lacks counts as its value in `absent_as`
+    (the default of a config field added since: what that run was trained with). A checkpoint
     whose meta says it belongs to another run raises at once (it is no damage to skip);
     unreadable ones are skipped and listed. Raises `CheckpointError` naming the folder
     and why when none can be used.
@@ -238,7 +241,9 @@ def restore_latest(
                 skipped.append(f"{where}: unreadable ({_reason(e)})")
                 skipped_steps.append(step)
                 continue
-            mismatch = _differences({k: meta.get(k) for k in expect or {}}, expect or {})
+            mismatch = _differences(
+                {k: meta[k] for k in expect or {} if k in meta}, expect or {}, absent_as
+            )
             if mismatch:
                 raise CheckpointError(f"{where} is from another run: {'; '.join(mismatch)}")
             try:

@@ -68,6 +68,12 @@ class Run:
         """Meta fields a checkpoint must match to be resumed by this run."""
         return {"task": self.config.task, "config": _structural(self.config)}
 
+    def identity_defaults(self) -> dict:
+        """What a field missing from an older checkpoint's identity stands for: its
+        default, the behaviour the run had before the field existed (ppo.desired_kl = 0,
+        a fixed rate, for runs saved before it came)."""
+        return {"config": _structural(TrainConfig(task=self.config.task))}
+
     @staticmethod
     def _eval_inputs(state: ppo.TrainState) -> tuple:
         """What an evaluation of `state` reads: params, normaliser, mu, iteration."""
@@ -239,7 +245,9 @@ def train(
     wall_offset = 0.0
     if resume:
         prepare_dir(run_dir)  # a read-only run dir is reported now, not at the first write
-        restored = checkpoint.restore_latest(run_dir, state, expect=run.checkpoint_identity())
+        restored = checkpoint.restore_latest(
+            run_dir, state, expect=run.checkpoint_identity(), absent_as=run.identity_defaults()
+        )
         for line, step in zip(restored.skipped, restored.skipped_steps, strict=True):
             moved = checkpoint.set_aside(run_dir, step)
             say(f"skipping checkpoint {line}; moved to {moved.name}")

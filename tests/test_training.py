@@ -295,6 +295,28 @@ def test_checkpoint_of_another_run(cfg, template, run_a):
     assert checkpoint.restore_latest(run_a, template, Run.build(longer).checkpoint_identity())
 
 
+def test_checkpoint_from_before_a_config_field_existed(cfg, template, run_a, tmp_path):
+    """A run saved before ppo.desired_kl existed trained at a fixed rate, the field's
+    default: it resumes (it read as 'another run: desired_kl None vs 0.0'), but not into a
+    run that asks for an adaptive rate."""
+    run = Run.build(cfg)
+    meta = checkpoint.latest_meta(run_a)
+    del meta["config"]["ppo"]["desired_kl"]
+    old = tmp_path / "old"
+    checkpoint.save(old, 6, checkpoint.restore_latest(run_a, template).state, meta)
+    with pytest.raises(CheckpointError, match="desired_kl: checkpoint None"):
+        checkpoint.restore_latest(old, template, expect=run.checkpoint_identity())
+    kept = checkpoint.restore_latest(
+        old, template, expect=run.checkpoint_identity(), absent_as=run.identity_defaults()
+    )
+    assert kept.step == 6
+    adaptive = Run.build(override(cfg, **{"ppo.desired_kl": 0.01}))
+    with pytest.raises(CheckpointError, match="desired_kl: checkpoint 0.0, this run 0.01"):
+        checkpoint.restore_latest(
+            old, template, expect=adaptive.checkpoint_identity(), absent_as=run.identity_defaults()
+        )
+
+
 def test_checkpoint_of_another_shape(cfg, run_a):
     other = Run.build(override(cfg, **{"env.obs": "reduced"}))
     with pytest.raises(CheckpointError, match="another run"):
