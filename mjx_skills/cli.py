@@ -100,6 +100,19 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--checkpoint-every", type=_positive_int, dest="checkpoint_every")
     t.add_argument("--filter-cutoff", type=_finite_float, dest="filter_cutoff", help="Hz, < 7.5")
     t.add_argument("--mu-init", type=_finite_float, dest="mu_init", help="starting mu in [0, 1]")
+    t.add_argument(
+        "--curriculum-threshold",
+        type=_finite_float,
+        dest="curriculum_threshold",
+        metavar="R_BAR",
+        help="mean episodic return that advances mu (default: the task's)",
+    )
+    t.add_argument(
+        "--curriculum-step",
+        type=_finite_float,
+        dest="curriculum_step",
+        help="how much mu grows per advance, in (0, 1] (default: the task's)",
+    )
     t.add_argument("--devices", type=_positive_int, help="use the first N local devices")
     t.add_argument(
         "--task-option",
@@ -236,6 +249,8 @@ def _train_config(args):
         "eval_every": args.eval_every,
         "checkpoint_every": args.checkpoint_every,
         "mu_init": args.mu_init,
+        "curriculum_threshold": args.curriculum_threshold,
+        "curriculum_step": args.curriculum_step,
         "max_minutes": args.max_minutes,
     }
     if args.resume is not None:

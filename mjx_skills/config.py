@@ -30,6 +30,11 @@ class TrainConfig:
     max_minutes: float = 0.0  # stop (with a checkpoint) after this long in one command (0: off)
     keep_checkpoints: int = 3
     mu_init: float = 0.0
+    # the threshold rule's R_bar and step (None: the task's). The task's R_bar is chosen
+    # for its reward; a study of the rule, or a batch size whose per-iteration mean return
+    # is much less noisy than the one it was chosen with, may want another
+    curriculum_threshold: float | None = None
+    curriculum_step: float | None = None
     ppo: PPOConfig = PPOConfig()
     env: EnvConfig = EnvConfig()
 
@@ -50,6 +55,11 @@ class TrainConfig:
             raise ValueError(f"eval_envs must be in 1..{2**20}, got {self.eval_envs}")
         if not 0.0 <= self.mu_init <= 1.0:
             raise ValueError(f"mu_init must be in [0, 1], got {self.mu_init}")
+        r_bar = self.curriculum_threshold
+        if r_bar is not None and not math.isfinite(r_bar):
+            raise ValueError(f"curriculum threshold must be finite, got {r_bar}")
+        if self.curriculum_step is not None and not 0.0 < self.curriculum_step <= 1.0:
+            raise ValueError(f"curriculum step must be in (0, 1], got {self.curriculum_step}")
         if not 0 <= self.seed < 2**31:
             raise ValueError(f"seed must be in [0, 2^31), got {self.seed}")
         from mjx_skills.tasks import get_task

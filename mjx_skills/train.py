@@ -58,7 +58,11 @@ class Run:
 
     def initial_state(self) -> ppo.TrainState:
         c, spec = self.config, self.env.task.curriculum
-        curriculum = threshold.init(spec.threshold, spec.step, c.mu_init)
+        curriculum = threshold.init(
+            spec.threshold if c.curriculum_threshold is None else c.curriculum_threshold,
+            spec.step if c.curriculum_step is None else c.curriculum_step,
+            c.mu_init,
+        )
         state = ppo.init_train_state(
             self.env, self.networks, self.optimizer, c.ppo, curriculum, jax.random.PRNGKey(c.seed)
         )

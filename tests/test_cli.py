@@ -67,6 +67,9 @@ def tiny_run_dir(path, **fields):
         (["locomotion", "--learning-rate", "2"], "learning_rate"),
         (["locomotion", "--seed", "-1"], "--seed"),
         (["locomotion", "--mu-init", "1.5"], "mu_init"),
+        (["locomotion", "--curriculum-step", "0"], "curriculum step must be in (0, 1]"),
+        (["locomotion", "--curriculum-step", "1.5"], "curriculum step must be in (0, 1]"),
+        (["locomotion", "--curriculum-threshold", "inf"], "--curriculum-threshold"),
         (["locomotion", "--filter-cutoff", "8"], "filter cutoff"),
         (["locomotion", "--devices", "64"], "--devices"),
         (["locomotion", "--preset", "huge"], "--preset"),
@@ -129,6 +132,7 @@ def test_resume_unreadable_config(capsys, in_tmp):
         (["--obs", "reduced"], "cannot change env.obs"),
         (["--num-envs", "32"], "cannot change ppo.num_envs"),
         (["--seed", "3"], "cannot change seed"),
+        (["--curriculum-threshold", "1.0"], "cannot change curriculum_threshold"),
         (["--task-option", "obstacle_height=0.3"], "cannot change task options"),
     ],
 )

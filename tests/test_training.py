@@ -295,6 +295,18 @@ def test_checkpoint_of_another_run(cfg, template, run_a):
     assert checkpoint.restore_latest(run_a, template, Run.build(longer).checkpoint_identity())
 
 
+def test_curriculum_threshold_and_step_from_the_config(cfg):
+    """--curriculum-threshold / --curriculum-step replace the task's R_bar and step in the
+    curriculum state the jitted loop reads; unset, the task's stay."""
+    task = Run.build(cfg).initial_state().curriculum
+    spec = get_task(cfg.task).curriculum
+    assert (float(task.threshold), float(task.step)) == pytest.approx((spec.threshold, spec.step))
+    mine = override(cfg, curriculum_threshold=-2.5, curriculum_step=0.25)
+    state = Run.build(mine).initial_state().curriculum
+    assert (float(state.threshold), float(state.step)) == (-2.5, 0.25)
+    assert float(state.mu) == 0.0
+
+
 def test_checkpoint_from_before_a_config_field_existed(cfg, template, run_a, tmp_path):
     """A run saved before ppo.desired_kl existed trained at a fixed rate, the field's
     default: it resumes (it read as 'another run: desired_kl None vs 0.0'), but not into a
