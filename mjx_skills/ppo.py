@@ -60,7 +60,7 @@ class PPOConfig:
     # On the CPU the backflip found its turn 3.5x sooner at lr 1e-3 than at 3e-4 but did
     # not hold the landing (benchmarks/results/learning_rate_cpu.json); a rate that can
     # rise early and fall late is what rsl_rl's legged robots use. At 0.01 it settled
-    # near 4e-4 there and found no turn in 585 iterations: the flips need ~0.02.
+    # near 4e-4 there and found no turn in 585 iterations; ~0.02 is the next to try (unmeasured).
     desired_kl: float = 0.0
     entropy_cost: float = 1e-2
     discount: float = 0.99  # 1 s horizon at 100 Hz
