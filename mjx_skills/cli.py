@@ -3,7 +3,7 @@
     mjx-skills train TASK [--preset cpu|gpu|tiny] [--num-envs N] [--steps N]
                     [--task-option NAME=VALUE] ...
     mjx-skills train --resume RUN_DIR [--steps N]
-    mjx-skills eval RUN_DIR [--mu 1.0] [--episodes 1000]
+    mjx-skills eval RUN_DIR [--mu 1.0] [--episodes 1000] [--best] [--stochastic]
     mjx-skills tasks [--json]
     mjx-skills sweep TASK --obs full,reduced --net small,large [--seeds N] [--steps N]
     mjx-skills plot RUN_OR_SWEEP_DIR... --out FILE.png [--x env_steps|wall_s]
@@ -136,6 +136,9 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--episodes", type=_count(2**16), default=1000)
     e.add_argument("--seed", type=_nonneg_int, default=0)
     e.add_argument("--best", action="store_true", help="the best checkpoint, not the newest")
+    e.add_argument(
+        "--stochastic", action="store_true", help="sample actions, as training does (not the mode)"
+    )
 
     k = sub.add_parser("tasks", help="list the tasks")
     k.add_argument("--json", action="store_true", help="machine-readable list")
@@ -375,16 +378,22 @@ def cmd_eval(args) -> int:
 
     try:
         r = evaluate_run(
-            args.run_dir, mu=args.mu, episodes=args.episodes, seed=args.seed, best=args.best
+            args.run_dir,
+            mu=args.mu,
+            episodes=args.episodes,
+            seed=args.seed,
+            best=args.best,
+            stochastic=args.stochastic,
         )
     except ValueError as e:
         raise UsageError(str(e)) from None
     print(
         f"{r['task']} at mu {r['mu']:g} ({r['curriculum_value']:.3g} {r['curriculum_unit']}), "
-        f"{'best ' * args.best}checkpoint {r['checkpoint']}: success {r['success_rate']:.1%} "
+        f"{'best ' * args.best}checkpoint {r['checkpoint']}, {r['policy']} policy: "
+        f"success {r['success_rate']:.1%} "
         f"over {r['episodes']} episodes, return {r['return']:.3g}, "
         f"length {r['episode_length']:.0f}; "
-        f"wrote {eval_path(args.run_dir, args.best)}"
+        f"wrote {eval_path(args.run_dir, args.best, args.stochastic)}"
     )
     return 0
 

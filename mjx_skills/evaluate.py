@@ -2,7 +2,8 @@
 
 The skill results (benchmarks/results/skills.json) come from here: 1000 episodes at
 mu = 1, from the run's newest readable checkpoint (or, `best`, its best one), written to
-`eval.json` (`eval_best.json`) in the run dir.
+`eval.json` (`eval_best.json`) in the run dir. `stochastic` samples the actions instead,
+as training does, into `eval_stochastic.json` (`eval_best_stochastic.json`).
 """
 
 from __future__ import annotations
@@ -22,9 +23,12 @@ EVAL_FILE = "eval.json"
 BEST_EVAL_FILE = "eval_best.json"
 
 
-def eval_path(run_dir: pathlib.Path, best: bool = False) -> pathlib.Path:
+def eval_path(run_dir: pathlib.Path, best: bool = False, stochastic: bool = False) -> pathlib.Path:
     """Where `evaluate_run` writes its result for the newest (or the best) checkpoint."""
-    return pathlib.Path(run_dir) / (BEST_EVAL_FILE if best else EVAL_FILE)
+    name = BEST_EVAL_FILE if best else EVAL_FILE
+    if stochastic:
+        name = name.replace(".json", "_stochastic.json")
+    return pathlib.Path(run_dir) / name
 
 
 def load_run(run_dir: pathlib.Path, best: bool = False) -> tuple[Run, ppo.TrainState, int]:
@@ -49,14 +53,16 @@ def evaluate_run(
     seed: int = 0,
     write: bool = True,
     best: bool = False,
+    stochastic: bool = False,
 ) -> dict:
     """Success rate, mean return and length (and the task's episode numbers) over
-    `episodes` episodes at `mu` of the newest (`best`: the best) checkpoint; also written
-    to RUN_DIR/eval.json (eval_best.json) when `write`."""
+    `episodes` episodes at `mu` of the newest (`best`: the best) checkpoint, acting on the
+    policy's mode (`stochastic`: on sampled actions); also written to `eval_path` when
+    `write`."""
     if not 0.0 <= mu <= 1.0:
         raise ValueError(f"mu must be in [0, 1], got {mu}")
     run, state, step = load_run(run_dir, best)
-    evaluate = ppo.make_evaluator(run.env, run.networks, episodes)
+    evaluate = ppo.make_evaluator(run.env, run.networks, episodes, deterministic=not stochastic)
     metrics = evaluate(state.params, state.normalizer, jnp.float32(mu), jax.random.PRNGKey(seed))
     spec = run.env.task.curriculum
     result = {
@@ -64,6 +70,7 @@ def evaluate_run(
         "task_options": dict(run.config.task_options),
         "checkpoint": step,
         "best": best,
+        "policy": "stochastic" if stochastic else "deterministic",
         "env_steps": step * run.config.ppo.env_steps_per_iteration,
         "mu": mu,
         "curriculum_value": float(spec.value(jnp.float32(mu))),
@@ -73,5 +80,5 @@ def evaluate_run(
         **{k: float(v) for k, v in jax.device_get(metrics).items()},
     }
     if write:
-        eval_path(run_dir, best).write_text(json.dumps(result, indent=2) + "\n")
+        eval_path(run_dir, best, stochastic).write_text(json.dumps(result, indent=2) + "\n")
     return result

@@ -410,8 +410,10 @@ def make_iteration(env: Env, networks, optimizer, cfg: PPOConfig, mesh: Mesh):
     return run
 
 
-def make_evaluator(env: Env, networks, num_envs: int):
-    """Build a jitted evaluation: deterministic policy, one episode per env at a given mu.
+def make_evaluator(env: Env, networks, num_envs: int, deterministic: bool = True):
+    """Build a jitted evaluation: one episode per env at a given mu, of the policy's mode
+    (`deterministic`, what skills are judged by) or of sampled actions (what training
+    rolls out: a fragile skill can succeed far more often one way than the other).
 
     `evaluate(params, normalizer, mu, key) -> {return, success_rate, episode_length,
     <the task's episode stats>}` (means over the episodes; e.g. `max_rotation`). `mu` is a
@@ -426,7 +428,7 @@ def make_evaluator(env: Env, networks, num_envs: int):
 
     @jax.jit
     def evaluate(params, normalizer, mu, key):
-        policy = make_policy((normalizer, params.policy), deterministic=True)
+        policy = make_policy((normalizer, params.policy), deterministic=deterministic)
         mus = jnp.atleast_1d(jnp.asarray(mu, jnp.float32))
         groups, n = mus.shape[0], mus.shape[0] * num_envs
         env_mu = jnp.repeat(mus, num_envs)
@@ -436,9 +438,9 @@ def make_evaluator(env: Env, networks, num_envs: int):
         # per env: its first episode's return, length, success and stats
         first_episode = {"return": zeros, "episode_length": zeros, "success": zeros, **stats}
 
-        def one_step(carry, _):
+        def one_step(carry, step_key):
             state, finished, ep = carry
-            action, _ = policy(state.obs, key)
+            action, _ = policy(state.obs, step_key)
             state, out = env.step_batch(state, action, env_mu)
             first = out.done & ~finished
             now = {
@@ -451,7 +453,10 @@ def make_evaluator(env: Env, networks, num_envs: int):
             return (state, finished | out.done, ep), None
 
         init = (state, zeros.astype(bool), first_episode)
-        (_, _, ep), _ = jax.lax.scan(one_step, init, None, length=length)
+        # the resets keep `key` itself, so a deterministic evaluation's starts do not
+        # depend on `deterministic`
+        step_keys = jax.random.split(jax.random.fold_in(key, 1), length)
+        (_, _, ep), _ = jax.lax.scan(one_step, init, step_keys)
         means = {k: v.reshape(groups, num_envs).mean(axis=1) for k, v in ep.items()}
         if jnp.ndim(mu) == 0:
             means = {k: v[0] for k, v in means.items()}

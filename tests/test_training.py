@@ -382,14 +382,22 @@ def test_eval_command_writes_eval_json(run_a, capsys):
 
     assert main(["eval", str(run_a), "--episodes", "8", "--mu", "0.5"]) == 0
     out = capsys.readouterr().out
-    assert "checkpoint 6: success" in out and "over 8 episodes" in out
+    assert "checkpoint 6, deterministic policy: success" in out and "over 8 episodes" in out
     result = json.loads((run_a / "eval.json").read_text())
     assert result["task"] == "locomotion" and result["checkpoint"] == 6
     assert result["episodes"] == 8 and result["mu"] == 0.5
+    assert result["policy"] == "deterministic"
     assert result["curriculum_value"] == pytest.approx(1.5)  # m/s at mu = 0.5
     assert 0.0 <= result["success_rate"] <= 1.0
     assert 1 <= result["episode_length"] <= get_task("locomotion").episode_length
     (run_a / "eval.json").unlink()  # the run dir is shared with other tests
+
+    assert main(["eval", str(run_a), "--episodes", "8", "--mu", "0.5", "--stochastic"]) == 0
+    assert "stochastic policy" in capsys.readouterr().out
+    sampled = json.loads((run_a / "eval_stochastic.json").read_text())
+    assert sampled["policy"] == "stochastic" and not (run_a / "eval.json").exists()
+    assert sampled["return"] != pytest.approx(result["return"])  # same starts, other actions
+    (run_a / "eval_stochastic.json").unlink()
 
 
 def test_one_batched_evaluation_equals_one_per_mu(run_a):
