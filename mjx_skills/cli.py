@@ -389,9 +389,8 @@ def cmd_eval(args) -> int:
         raise UsageError(str(e)) from None
     print(
         f"{r['task']} at mu {r['mu']:g} ({r['curriculum_value']:.3g} {r['curriculum_unit']}), "
-        f"{'best ' * args.best}checkpoint {r['checkpoint']}, {r['policy']} policy: "
-        f"success {r['success_rate']:.1%} "
-        f"over {r['episodes']} episodes, return {r['return']:.3g}, "
+        f"{'best ' * args.best}checkpoint {r['checkpoint']}: success {r['success_rate']:.1%} "
+        f"over {r['episodes']} episodes ({r['policy']} policy), return {r['return']:.3g}, "
         f"length {r['episode_length']:.0f}; "
         f"wrote {eval_path(args.run_dir, args.best, args.stochastic)}"
     )

@@ -382,7 +382,7 @@ def test_eval_command_writes_eval_json(run_a, capsys):
 
     assert main(["eval", str(run_a), "--episodes", "8", "--mu", "0.5"]) == 0
     out = capsys.readouterr().out
-    assert "checkpoint 6, deterministic policy: success" in out and "over 8 episodes" in out
+    assert "checkpoint 6: success" in out and "over 8 episodes (deterministic policy)" in out
     result = json.loads((run_a / "eval.json").read_text())
     assert result["task"] == "locomotion" and result["checkpoint"] == 6
     assert result["episodes"] == 8 and result["mu"] == 0.5
@@ -393,7 +393,7 @@ def test_eval_command_writes_eval_json(run_a, capsys):
     (run_a / "eval.json").unlink()  # the run dir is shared with other tests
 
     assert main(["eval", str(run_a), "--episodes", "8", "--mu", "0.5", "--stochastic"]) == 0
-    assert "stochastic policy" in capsys.readouterr().out
+    assert "(stochastic policy)" in capsys.readouterr().out
     sampled = json.loads((run_a / "eval_stochastic.json").read_text())
     assert sampled["policy"] == "stochastic" and not (run_a / "eval.json").exists()
     assert sampled["return"] != pytest.approx(result["return"])  # same starts, other actions
