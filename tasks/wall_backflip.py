@@ -49,8 +49,10 @@ MAX_PITCH_RATE = 15.0  # rad/s: pitch rate beyond this earns no more
 LANE_HALF_WIDTH = 1.0  # m
 HOLD_STEPS = 50  # 0.5 s on the feet after the turn
 TERMINATION_PENALTY = 2.0
-ASSIST_LIFT = 60.0  # N upwards at full help (about half the robot's weight)
-ASSIST_PITCH_TORQUE = 20.0  # N m backwards at full help
+# Full help: about the robot's weight (125 N) upwards and a backward pitching torque. Half of
+# that only let the robot rear up at the wall (benchmarks/results/skills_cpu_probes.json).
+ASSIST_LIFT = 120.0  # N
+ASSIST_PITCH_TORQUE = 40.0  # N m
 
 WALL_PAIRS = GO1.pairs_with("wall")  # trunk, 4 feet, 4 calves
 FEET_ON_WALL = slice(1, 5)  # the foot pairs within WALL_PAIRS
