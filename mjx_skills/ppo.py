@@ -57,10 +57,12 @@ class PPOConfig:
     num_epochs: int = 4
     learning_rate: float = 3e-4  # the fixed rate, or the adaptive rate's start
     # > 0: adapt the learning rate to this KL per minibatch (see LR_FACTOR); 0: fixed.
-    # On the CPU the backflip found its turn 3.5x sooner at lr 1e-3 than at 3e-4 but did
-    # not hold the landing (benchmarks/results/learning_rate_cpu.json); a rate that can
-    # rise early and fall late is what rsl_rl's legged robots use. At 0.01 it settled
-    # near 4e-4 there and found no turn in 585 iterations; ~0.02 is the next to try (unmeasured).
+    # On the CPU (seed 0) the backflip found its turn at iteration 154 at lr 1e-3, 535 at
+    # 3e-4, but did not hold the landing; seeds 1 and 2 at 1e-3 found none in ~700, so the
+    # first turn is a rare event and one seed cannot rank rates
+    # (benchmarks/results/learning_rate_cpu.json). A rate that can rise early and fall late
+    # is what rsl_rl's legged robots use. At 0.01 it settled near 4e-4 there and found no
+    # turn in 585 iterations; ~0.02 is the next to try (unmeasured).
     desired_kl: float = 0.0
     entropy_cost: float = 1e-2
     discount: float = 0.99  # 1 s horizon at 100 Hz
