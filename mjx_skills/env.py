@@ -61,7 +61,7 @@ ENV_AXIS = "envs"  # the vmap axis of `reset_batch`/`step_batch`: a world's inde
 @dataclasses.dataclass(frozen=True)
 class EnvConfig:
     substeps: int = 4  # physics steps per control step: 400 Hz / 100 Hz
-    action_scale: float = 0.5  # rad of joint-target offset per unit of action
+    action_scale: float | None = None  # rad of joint-target offset per unit; None: the task's
     filter_cutoff_hz: float = 5.0  # low-pass on joint targets; the paper keeps it < 7.5 Hz
     obs: str = "full"  # "full" or "reduced" (no global trunk position)
     init_joint_noise: float = 0.05  # rad, uniform, on the home pose at reset
@@ -76,7 +76,7 @@ class EnvConfig:
             raise ValueError(f"filter cutoff must be in (0, 7.5) Hz, got {self.filter_cutoff_hz}")
         if self.obs not in OBS_VARIANTS:
             raise ValueError(f"obs must be one of {OBS_VARIANTS}, got {self.obs!r}")
-        if not self.action_scale > 0.0:
+        if self.action_scale is not None and not self.action_scale > 0.0:
             raise ValueError(f"action scale must be > 0, got {self.action_scale}")
         if self.impl not in IMPLS:
             raise ValueError(f"impl must be one of {IMPLS}, got {self.impl!r}")
@@ -290,6 +290,9 @@ class Env:
     def __init__(self, task: Task, config: EnvConfig = EnvConfig(), robot: RobotSpec | None = None):
         config.validate()
         self.task, self.config = task, config
+        self.action_scale = (
+            task.action_scale if config.action_scale is None else config.action_scale
+        )
         self.mj_model = load_model(task.scene)
         if abs(self.mj_model.opt.timestep * config.substeps - CONTROL_DT) > 1e-9:
             raise ValueError(
@@ -369,7 +372,7 @@ class Env:
         mirrored robot the action drives the right legs and the left ones copy them)."""
         action = jnp.clip(action, -1.0, 1.0)
         offset = jnp.asarray(self.index.command) @ action
-        target = self._home_joints() + self.config.action_scale * offset
+        target = self._home_joints() + self.action_scale * offset
         return jnp.clip(target, self.index.joint_low, self.index.joint_high)
 
     # -- API

@@ -64,6 +64,9 @@ class Task:
     # (params, contacts of the last control step) -> world-frame wrench [6] (force, torque)
     # applied to the trunk during this control step (e.g. a wall's assistive push)
     assist: Callable[[Params, jax.Array], jax.Array] | None = None
+    # rad of joint-target offset per unit of action (EnvConfig.action_scale overrides it):
+    # how far from the home pose the policy can reach, which bounds how hard it can push
+    action_scale: float = 0.5
     robot: RobotSpec = GO1  # GO1_PLANAR for the 2-D tasks (its scene includes go1_planar.xml)
 
     def summary(self) -> dict:

@@ -25,6 +25,13 @@ WEIGHTS = {
 # lands most flips keeps passing R_bar.
 THRESHOLD = 4.5
 STEP = 0.1
+# Joint-target reach, rad per unit of action (the default is 0.5). The first full turn is
+# an exploration event: at 0.5, CPU runs (128 envs, lr 1e-3) of seeds 1 and 2 reared up to
+# ~0.5 rad and never pushed off with the hind legs (no turn in 700-1700 iterations), only
+# seed 0 turned. At 0.8 seed 2 turned past 3 rad at iteration 221 and reached mu = 1, seed
+# 0 turned at 148 (0.5: 170), and seed 1 climbed to 3 rad by iteration 1242
+# (benchmarks/results/action_scale_cpu.json).
+ACTION_SCALE = 0.8
 
 TASK = make_rotation_task(
     name="backflip",
@@ -34,4 +41,5 @@ TASK = make_rotation_task(
     weights=WEIGHTS,
     threshold=THRESHOLD,
     step=STEP,
+    action_scale=ACTION_SCALE,
 )

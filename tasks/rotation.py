@@ -117,6 +117,7 @@ def make_rotation_task(
     episode_length: int = 200,
     max_rate: float = 15.0,
     hold_steps: int = 50,
+    action_scale: float = 0.5,
 ) -> Task:
     """A task: one full turn about `axis` (body frame) in `direction` (+1/-1), landed."""
     spin = AXES[axis]
@@ -209,4 +210,5 @@ def make_rotation_task(
             "heading_change_deg": jnp.degrees(jnp.abs(m.heading)),
         },
         contact_pairs=FLOOR_PAIRS,
+        action_scale=action_scale,
     )

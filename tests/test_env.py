@@ -276,8 +276,19 @@ def test_joint_targets_default_scale(locomotion_env):
     np.testing.assert_allclose(np.asarray(env.joint_targets(jnp.zeros(12))), home)
     for sign in (-1.0, 1.0):
         t = np.asarray(env.joint_targets(jnp.full(12, 5.0 * sign)))
-        np.testing.assert_allclose(t, home + sign * env.config.action_scale, rtol=1e-6)
+        np.testing.assert_allclose(t, home + sign * 0.5, rtol=1e-6)  # locomotion's reach
         assert np.all(t >= idx.joint_low) and np.all(t <= idx.joint_high)
+
+
+def test_action_scale_is_the_tasks_unless_the_config_sets_it():
+    backflip = get_task("backflip")
+    assert backflip.action_scale == 0.8 and get_task("barrel_roll").action_scale == 0.5
+    assert Env(backflip).action_scale == 0.8
+    env = Env(backflip, EnvConfig(action_scale=0.3))
+    idx = env.index
+    home = idx.home_qpos[idx.qpos_joints]
+    t = np.asarray(env.joint_targets(jnp.full(12, 0.5)))
+    np.testing.assert_allclose(t, np.clip(home + 0.15, idx.joint_low, idx.joint_high), rtol=1e-6)
 
 
 # --- divergence, time-out, mu bookkeeping -------------------------------------------------
