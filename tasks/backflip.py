@@ -26,11 +26,11 @@ WEIGHTS = {
 THRESHOLD = 4.5
 STEP = 0.1
 # Joint-target reach, rad per unit of action (the default is 0.5). The first full turn is
-# an exploration event: at 0.5, CPU runs (128 envs, lr 1e-3) of seeds 1 and 2 reared up to
-# ~0.5 rad and never pushed off with the hind legs (no turn in 700-1700 iterations), only
-# seed 0 turned. At 0.8 seed 2 turned past 3 rad at iteration 221 and reached mu = 1, seed
-# 0 turned at 148 (0.5: 170), and seed 1 climbed to 3 rad by iteration 1242
-# (benchmarks/results/action_scale_cpu.json).
+# an exploration event. CPU runs, 128 envs, lr 1e-3, seeds 0-3: at 0.5, seeds 0 and 3
+# turned past 3 rad (iterations 170, 241); seeds 1 and 2 reared up to ~0.5 rad and never
+# pushed off with the hind legs (no turn in 700-1700 iterations). At 0.8, seeds 0, 2 and 3
+# turned (148, 221, 344), seeds 0 and 2 reached mu = 1 and landed 98 % at mu = 1; seed 1
+# reached 3 rad by iteration 1242 (benchmarks/results/action_scale_cpu.json).
 ACTION_SCALE = 0.8
 
 TASK = make_rotation_task(
