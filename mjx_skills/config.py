@@ -108,6 +108,18 @@ PRESETS: dict[str, TrainConfig] = {
 }
 
 
+def with_task_defaults(config: TrainConfig) -> TrainConfig:
+    """The config with the task's own defaults written in where it leaves them to the task
+    (the action scale), so a saved run keeps the reach it trained with after the task's
+    default changes."""
+    if config.env.action_scale is not None:
+        return config
+    from mjx_skills.tasks import get_task
+
+    task = get_task(config.task, dict(config.task_options))
+    return override(config, **{"env.action_scale": task.action_scale})
+
+
 def flatten(d: dict, prefix: str = "") -> dict[str, Any]:
     """A nested config dict as {"ppo.num_envs": 8192, ...}."""
     out: dict[str, Any] = {}

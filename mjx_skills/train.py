@@ -25,7 +25,7 @@ import jax
 import jax.numpy as jnp
 
 from mjx_skills import checkpoint, logs, ppo
-from mjx_skills.config import TrainConfig
+from mjx_skills.config import TrainConfig, with_task_defaults
 from mjx_skills.curricula import threshold
 from mjx_skills.env import Env
 from mjx_skills.tasks import get_task
@@ -244,6 +244,7 @@ def train(
     the run after that many iterations of this call, with a checkpoint (for tests).
     """
     run_dir = pathlib.Path(run_dir)
+    config = with_task_defaults(config)  # config.json names every value the run used
     run = Run.build(config, devices)
     state = run.initial_state()
     wall_offset = 0.0

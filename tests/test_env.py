@@ -291,6 +291,15 @@ def test_action_scale_is_the_tasks_unless_the_config_sets_it():
     np.testing.assert_allclose(t, np.clip(home + 0.15, idx.joint_low, idx.joint_high), rtol=1e-6)
 
 
+def test_a_run_config_writes_in_the_tasks_action_scale():
+    from mjx_skills.config import PRESETS, override, with_task_defaults
+
+    config = with_task_defaults(override(PRESETS["tiny"], task="backflip"))
+    assert config.env.action_scale == 0.8  # config.json keeps it if the task's default moves
+    chosen = override(PRESETS["tiny"], task="backflip", **{"env.action_scale": 0.3})
+    assert with_task_defaults(chosen).env.action_scale == 0.3
+
+
 # --- divergence, time-out, mu bookkeeping -------------------------------------------------
 
 

@@ -270,6 +270,10 @@ def tiny_run(tmp_path_factory) -> pathlib.Path:
     return run_dir
 
 
+def test_config_json_names_the_action_scale_the_run_used(tiny_run):
+    assert json.loads((tiny_run / logs.CONFIG).read_text())["env"]["action_scale"] == 0.5
+
+
 def _copy_run(src: pathlib.Path, dst: pathlib.Path) -> pathlib.Path:
     shutil.copytree(src, dst, ignore=shutil.ignore_patterns("tb"))
     return dst
