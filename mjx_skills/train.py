@@ -49,6 +49,7 @@ class Run:
 
     @classmethod
     def build(cls, config: TrainConfig, devices=None) -> Run:
+        config = with_task_defaults(config)  # checkpoints and config.json name the values used
         devices = tuple(devices if devices is not None else jax.local_devices())
         config.validate(len(devices))
         parts = _build(
@@ -244,8 +245,8 @@ def train(
     the run after that many iterations of this call, with a checkpoint (for tests).
     """
     run_dir = pathlib.Path(run_dir)
-    config = with_task_defaults(config)  # config.json names every value the run used
     run = Run.build(config, devices)
+    config = run.config  # with the task's defaults written in
     state = run.initial_state()
     wall_offset = 0.0
     if resume:
