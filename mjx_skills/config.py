@@ -109,15 +109,12 @@ PRESETS: dict[str, TrainConfig] = {
 
 
 def with_task_defaults(config: TrainConfig) -> TrainConfig:
-    """The config with the task's own defaults written in where it leaves them to the task
-    (the action scale), so a saved run keeps the reach it trained with after the task's
-    default changes."""
-    if config.env.action_scale is not None:
-        return config
+    """The config with the task's own defaults written in (`EnvConfig.for_task`), so a
+    saved run keeps the reach it trained with after the task's default changes."""
     from mjx_skills.tasks import get_task
 
     task = get_task(config.task, dict(config.task_options))
-    return override(config, **{"env.action_scale": task.action_scale})
+    return dataclasses.replace(config, env=config.env.for_task(task))
 
 
 def flatten(d: dict, prefix: str = "") -> dict[str, Any]:

@@ -81,6 +81,13 @@ class EnvConfig:
         if self.impl not in IMPLS:
             raise ValueError(f"impl must be one of {IMPLS}, got {self.impl!r}")
 
+    def for_task(self, task: Task) -> EnvConfig:
+        """This config with the task's own defaults written in where it leaves them to the
+        task (the action scale): the one place that rule lives."""
+        if self.action_scale is not None:
+            return self
+        return dataclasses.replace(self, action_scale=task.action_scale)
+
 
 # --- low-pass filter -------------------------------------------------------------------
 
@@ -288,11 +295,9 @@ class Env:
     """A quadruped env for one task. Static after construction; `reset`/`step` are pure."""
 
     def __init__(self, task: Task, config: EnvConfig = EnvConfig(), robot: RobotSpec | None = None):
+        config = config.for_task(task)
         config.validate()
         self.task, self.config = task, config
-        self.action_scale = (
-            task.action_scale if config.action_scale is None else config.action_scale
-        )
         self.mj_model = load_model(task.scene)
         if abs(self.mj_model.opt.timestep * config.substeps - CONTROL_DT) > 1e-9:
             raise ValueError(
@@ -315,6 +320,11 @@ class Env:
         self.command_size = int(np.size(task.command(task.params(jnp.zeros(())))))
         self.action_size = self.index.command.shape[1]
         self.observation_size = sum(n for _, n in self.layout)
+
+    @property
+    def action_scale(self) -> float:
+        """Rad of joint-target offset per unit of action (the task's unless set)."""
+        return self.config.action_scale
 
     @functools.cached_property
     def layout(self) -> list[tuple[str, int]]:
