@@ -99,6 +99,12 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--eval-every", type=_nonneg_int, dest="eval_every", help="iterations")
     t.add_argument("--checkpoint-every", type=_positive_int, dest="checkpoint_every")
     t.add_argument("--filter-cutoff", type=_finite_float, dest="filter_cutoff", help="Hz, < 7.5")
+    t.add_argument(
+        "--action-scale",
+        type=_finite_float,
+        dest="action_scale",
+        help="rad of joint-target offset per unit of action (default: the task's)",
+    )
     t.add_argument("--mu-init", type=_finite_float, dest="mu_init", help="starting mu in [0, 1]")
     t.add_argument(
         "--curriculum-threshold",
@@ -247,6 +253,7 @@ def _train_config(args):
         "env.obs": args.obs,
         "env.impl": args.impl,
         "env.filter_cutoff_hz": args.filter_cutoff,
+        "env.action_scale": args.action_scale,
         "total_steps": args.steps,
         "seed": args.seed,
         "eval_every": args.eval_every,

@@ -55,6 +55,8 @@ from mjx_skills.task import CONTROL_DT, Memory, Params, Task
 
 OBS_VARIANTS = ("full", "reduced")
 IMPLS = ("jax", "warp")
+# rad per unit of action: 3 rad from the home pose already reaches past every joint's range
+MAX_ACTION_SCALE = 3.0
 ENV_AXIS = "envs"  # the vmap axis of `reset_batch`/`step_batch`: a world's index in its batch
 
 
@@ -76,8 +78,10 @@ class EnvConfig:
             raise ValueError(f"filter cutoff must be in (0, 7.5) Hz, got {self.filter_cutoff_hz}")
         if self.obs not in OBS_VARIANTS:
             raise ValueError(f"obs must be one of {OBS_VARIANTS}, got {self.obs!r}")
-        if self.action_scale is not None and not self.action_scale > 0.0:
-            raise ValueError(f"action scale must be > 0, got {self.action_scale}")
+        if self.action_scale is not None and not 0.0 < self.action_scale <= MAX_ACTION_SCALE:
+            raise ValueError(
+                f"action scale must be in (0, {MAX_ACTION_SCALE:g}] rad, got {self.action_scale}"
+            )
         if self.impl not in IMPLS:
             raise ValueError(f"impl must be one of {IMPLS}, got {self.impl!r}")
 

@@ -80,6 +80,7 @@ class Task:
             "episode_length": self.episode_length,
             "threshold": c.threshold,
             "step": c.step,
+            "action_scale": self.action_scale,
         }
 
 

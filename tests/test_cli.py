@@ -71,6 +71,9 @@ def tiny_run_dir(path, **fields):
         (["locomotion", "--curriculum-step", "1.5"], "curriculum step must be in (0, 1]"),
         (["locomotion", "--curriculum-threshold", "inf"], "--curriculum-threshold"),
         (["locomotion", "--filter-cutoff", "8"], "filter cutoff"),
+        (["locomotion", "--action-scale", "0"], "action scale must be in (0, 3] rad"),
+        (["backflip", "--action-scale", "3.5"], "action scale must be in (0, 3] rad"),
+        (["backflip", "--action-scale", "far"], "--action-scale"),
         (["locomotion", "--devices", "64"], "--devices"),
         (["locomotion", "--preset", "huge"], "--preset"),
         (["locomotion", "--no-such-flag"], "--no-such-flag"),
@@ -132,6 +135,7 @@ def test_resume_unreadable_config(capsys, in_tmp):
         (["--obs", "reduced"], "cannot change env.obs"),
         (["--num-envs", "32"], "cannot change ppo.num_envs"),
         (["--seed", "3"], "cannot change seed"),
+        (["--action-scale", "0.8"], "cannot change env.action_scale"),
         (["--curriculum-threshold", "1.0"], "cannot change curriculum_threshold"),
         (["--task-option", "obstacle_height=0.3"], "cannot change task options"),
     ],
@@ -204,7 +208,16 @@ def test_tasks_json(capsys):
     assert {"running_jump", "backflip", "barrel_roll"} <= set(by_name)
     assert by_name["running_jump"]["options"] == {"obstacle_height": 0.4}
     assert by_name["locomotion"]["options"] == {}
+    assert by_name["backflip"]["action_scale"] == 0.8
     assert err == ""
+
+
+@pytest.mark.parametrize("flag, scale", [([], None), (["--action-scale", "0.3"], 0.3)])
+def test_action_scale_flag_reaches_the_config(flag, scale):
+    from mjx_skills.cli import _train_config, build_parser
+
+    args = build_parser().parse_args(["train", "backflip", "--preset", "tiny", *flag])
+    assert _train_config(args).env.action_scale == scale  # None: the task's, set by Run.build
 
 
 def test_task_options_reach_the_saved_config(in_tmp):

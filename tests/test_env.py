@@ -376,6 +376,7 @@ def test_config_validation():
         dict(filter_cutoff_hz=0.0),
         dict(obs="pixels"),
         dict(action_scale=0.0),
+        dict(action_scale=3.5),
         dict(impl="cuda"),
     ):
         with pytest.raises(ValueError):

@@ -308,6 +308,7 @@ def test_task_summary():
         "episode_length": 500,
         "threshold": loco.THRESHOLD,
         "step": loco.STEP,
+        "action_scale": 0.5,
     }
     assert isinstance(s["description"], str) and s["description"]
     assert task.curriculum.value(0.0) == pytest.approx(0.5)
