@@ -10,6 +10,9 @@ mu at each reset. The paper's reward terms, sign-free with signed weights below:
   obstacle, whose knots follow the obstacle's height (so the robot jumps, instead of
   stopping before the obstacle or pushing through it);
 - `obstacle_contact`: 1 while any robot geom (trunk, feet, calves) touches the obstacle;
+- `upright_after_passing`: once the trunk is past the obstacle, how upright it is
+  (`posture.uprightness`: 1 level, 1/2 at 20 deg), paid every step: the landing the
+  success detector asks for (not one of the paper's terms; see WEIGHTS for why);
 - early termination (falling, tilting over, leaving the lane), with a fixed penalty.
 The policy sees the obstacle's height; only the full observation says where it is.
 Success: the trunk passes the obstacle's far side without any contact with it, lands on
@@ -23,7 +26,7 @@ import jax.numpy as jnp
 from flax import struct
 
 from mjx_skills.curricula import running_jump as curriculum
-from mjx_skills.posture import on_feet, touching, trunk_clearance
+from mjx_skills.posture import on_feet, touching, trunk_clearance, uprightness
 from mjx_skills.rewards import forward_velocity, joint_torque_l2
 from mjx_skills.robot import GO1, RobotState
 from mjx_skills.spline import ClampedSpline
@@ -55,14 +58,24 @@ WEIGHTS = {
     "joint_torque_l2": -2e-4,
     "trajectory_deviation_l2": -20.0,
     "obstacle_contact": -10.0,
+    # Not among the paper's terms. Without it, a 15-min H200 run (96f43e2) cleared 0.27 m
+    # in 55-75 % of its episodes but landed in 1-11 %: past the obstacle the trunk was
+    # tilted over 26 deg in 53 % of the steps (20 deg of pitch, 16 of roll on average),
+    # bounding on without falling, so the 1 s upright that success asks for never came
+    # (the longest upright stretch was ~0.3 s; skills.json). A fall costs only 2 and a
+    # tilt nothing; the flips needed the same kind of term (`upright_after_turn` in
+    # tasks/rotation.py).
+    "upright_after_passing": 1.0,
 }
 # R_bar: running the 3 s near the 3 m/s cap earns up to ~9 of forward-velocity reward
 # (dt-scaled); a run at ~2 m/s that clears the obstacle cleanly, net of torque and
-# deviation, earns ~6. 5.0 asks for that before the obstacle grows, and is out of reach of
-# a policy that stops at the obstacle or runs into it (contact costs 0.1 a step). The step
-# of 0.02 raises the obstacle by 9 mm (0.45 m over 50 advances): a policy that clears one
-# height clears the next with the same motion, scaled slightly.
-THRESHOLD = 5.0
+# deviation, earns ~6, and landing level adds up to ~1.8 (the ~1.8 s after passing).
+# 6.0 asks for that clean jump and most of the level landing before the obstacle grows
+# (the sloppy landings above earn ~0.5 of it), and is out of reach of a policy that stops
+# at the obstacle or runs into it (contact costs 0.1 a step). The step of 0.02 raises the
+# obstacle by 9 mm (0.45 m over 50 advances): a policy that clears one height clears the
+# next with the same motion, scaled slightly.
+THRESHOLD = 6.0
 STEP = 0.02
 
 GUIDE = ClampedSpline.through(KNOTS_X)
@@ -111,6 +124,10 @@ def obstacle_contact(robot: RobotState) -> jax.Array:
     return jnp.max(robot.contacts[: len(OBSTACLE_PAIRS)])
 
 
+def upright_after_passing(robot: RobotState, m: Memory) -> jax.Array:
+    return jnp.where(m.passed, uprightness(robot), 0.0)
+
+
 def feet_on_floor(robot: RobotState) -> jax.Array:
     return touching(robot.contacts, slice(len(OBSTACLE_PAIRS), None))
 
@@ -127,6 +144,7 @@ def reward(robot: RobotState, action: jax.Array, last_action: jax.Array, p: Para
         "joint_torque_l2": joint_torque_l2(robot),
         "trajectory_deviation_l2": trajectory_deviation_l2(robot, p),
         "obstacle_contact": obstacle_contact(robot),
+        "upright_after_passing": upright_after_passing(robot, m),
     }
     return weighted_reward(terms, WEIGHTS, CONTROL_DT)
 

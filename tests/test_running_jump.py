@@ -120,6 +120,22 @@ def test_touching_the_obstacle_is_penalised_and_the_floor_is_not():
     assert parts(robot(contacts=feet_down))["obstacle_contact"] == 0.0
 
 
+def test_standing_upright_pays_only_once_past_the_obstacle():
+    p = RJ.TASK.params(jnp.float32(1.0))
+    passed = RJ.TASK.init_memory().replace(passed=jnp.asarray(True))
+
+    def upright(r, m):
+        return float(
+            RJ.TASK.reward(r, jnp.zeros(12), jnp.zeros(12), p, m)[1]["upright_after_passing"]
+        )
+
+    assert upright(robot(x=FAR), RJ.TASK.init_memory()) == 0.0  # the run-up earns none
+    assert upright(robot(x=FAR), passed) == pytest.approx(1.0 * DT)  # level: the full weight
+    tilted = robot(x=FAR, pitch=np.radians(20.0))  # half at 20 deg, ~0 on its back
+    assert upright(tilted, passed) == pytest.approx(0.5 * DT, rel=1e-3)
+    assert upright(robot(x=FAR, pitch=np.pi), passed) == pytest.approx(0.0, abs=1e-6)
+
+
 def test_termination():
     p = RJ.TASK.params(jnp.float32(1.0))
     assert not bool(RJ.TASK.terminated(robot(), p))
