@@ -30,7 +30,9 @@ STEP = 0.1
 # turned past 3 rad (iterations 170, 241); seeds 1 and 2 reared up to ~0.5 rad and never
 # pushed off with the hind legs (no turn in 700-1700 iterations). At 0.8, seeds 0, 2 and 3
 # turned (148, 221, 344), seeds 0 and 2 reached mu = 1 and landed 98 % at mu = 1; seed 1
-# reached 3 rad by iteration 1242 (benchmarks/results/action_scale_cpu.json).
+# reached 3 rad by iteration 1242 (benchmarks/results/action_scale_cpu.json). On a GPU
+# (H200, 2048 envs, R_bar overridden to 4.0, seed 0) 0.8 turned early but settled on a back
+# walkover, which success rejects (benchmarks/results/skills.json).
 ACTION_SCALE = 0.8
 
 TASK = make_rotation_task(

@@ -52,6 +52,10 @@ WEIGHTS = {"forward_velocity": 1.0, "joint_torque_l2": -1e-4}
 # 4 mm and 8 mm, a small change to a jump that already clears the last heights.
 THRESHOLD = 6.0
 STEP = 0.02
+# Joint-target reach, rad per unit of action (the default is 0.5). CPU, 128 envs, lr 1e-3,
+# seed 0: mu 0.46 at 30 min with 0.8 against 0.18 with 0.5 (mu 0.74 at 70 min); seed 1
+# stood still in both for 21 min (benchmarks/results/action_scale_cpu.json).
+ACTION_SCALE = 0.8
 
 
 @struct.dataclass
@@ -172,6 +176,7 @@ def make(step_height: float = 0.25, platform_height: float = 0.50) -> Task:
         contact_pairs=CONTACT_PAIRS,
         place_mocap=place_boxes,
         robot=GO1_PLANAR,
+        action_scale=ACTION_SCALE,
     )
 
 

@@ -70,6 +70,11 @@ WEIGHTS = {
 # step of 0.02 changes the wall by 1.8 deg (first half) or the help by 4 % (second half).
 THRESHOLD = 7.0
 STEP = 0.02
+# Joint-target reach, rad per unit of action (the default is 0.5), as the backflip's. CPU,
+# 128 envs, lr 1e-3, seed 0, 30 min: at 0.8 the first full turn came at iteration 242
+# against 428 at 0.5, and the mean episode's largest turn at iteration 780 was 4.2 rad
+# against 3.0 (benchmarks/results/action_scale_cpu.json). mu stayed 0 in both.
+ACTION_SCALE = 0.8
 
 
 @struct.dataclass
@@ -220,4 +225,5 @@ TASK = Task(
     contact_pairs=WALL_PAIRS + FLOOR_PAIRS,
     place_mocap=place_wall,
     assist=assist,
+    action_scale=ACTION_SCALE,
 )

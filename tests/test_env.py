@@ -283,6 +283,7 @@ def test_joint_targets_default_scale(locomotion_env):
 def test_action_scale_is_the_tasks_unless_the_config_sets_it():
     backflip = get_task("backflip")
     assert backflip.action_scale == 0.8 and get_task("barrel_roll").action_scale == 0.5
+    assert get_task("wall_backflip").action_scale == get_task("double_jump").action_scale == 0.8
     assert Env(backflip).action_scale == 0.8
     env = Env(backflip, EnvConfig(action_scale=0.3))
     idx = env.index
