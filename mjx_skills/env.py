@@ -55,7 +55,8 @@ from mjx_skills.task import CONTROL_DT, Memory, Params, Task
 
 OBS_VARIANTS = ("full", "reduced")
 IMPLS = ("jax", "warp")
-# rad per unit of action: 3 rad from the home pose already reaches past every joint's range
+# rad per unit of action: 3 rad from the home pose already passes both ends of the hip and
+# calf ranges and the thigh's lower end (up to 3.9 of its 4.5 rad); more mostly saturates
 MAX_ACTION_SCALE = 3.0
 ENV_AXIS = "envs"  # the vmap axis of `reset_batch`/`step_batch`: a world's index in its batch
 
