@@ -3,6 +3,17 @@
 The state is a pytree carried in the training state, updated inside the jitted iteration
 from the episodes that finished in it, and checkpointed with everything else. `mu` may be
 a scalar (the paper) or one value per env: `advance` broadcasts either way.
+
+The return compared with R_bar is the mean over a window of finished episodes (at least
+`min_episodes` of them, pooled over iterations), not over one iteration's. Envs start in
+phase, so the episodes that end in one iteration are no sample of the policy: those that
+fall end together early, those that survive end together at the time limit. On one
+iteration's episodes the rule advanced a 15-min H200 running jump (8192 envs, R_bar 6.0)
+41 times, each on an iteration of survivors whose mean passed 6.0 (the falls had ended in
+the iterations before), while the mean over all its episodes was 5.2-5.8 and fell as the
+obstacle grew, until at 0.32 m the policy gave up running (benchmarks/results/skills.json,
+running_jump). Only episodes begun at the current mu count (`ppo.counted_episodes`), so
+after an advance a window fills once the envs have restarted and finished an episode.
 """
 
 from __future__ import annotations
@@ -18,8 +29,9 @@ class CurriculumState:
     step: jax.Array  # how much mu grows per advance
     threshold: jax.Array  # R_bar: mean episodic return that earns an advance
     advances: jax.Array  # int32, how many times mu has grown
-    last_mean_return: jax.Array  # mean return of the episodes the last decision saw
-    last_episodes: jax.Array  # how many episodes that was
+    # The window (names kept from when it was one iteration, so older checkpoints restore):
+    last_mean_return: jax.Array  # mean return of the window, NaN before any episode
+    last_episodes: jax.Array  # episodes in the window; 0 again after each decision
 
 
 def init(threshold: float, step: float, mu: float = 0.0) -> CurriculumState:
@@ -38,18 +50,29 @@ def init(threshold: float, step: float, mu: float = 0.0) -> CurriculumState:
     )
 
 
-def advance(state: CurriculumState, return_sum: jax.Array, episodes: jax.Array) -> CurriculumState:
-    """Apply the threshold rule to the episodes that finished in this iteration.
+def advance(
+    state: CurriculumState,
+    return_sum: jax.Array,
+    episodes: jax.Array,
+    min_episodes: float | jax.Array = 1.0,
+) -> CurriculumState:
+    """Add this iteration's finished episodes to the window; once it holds `min_episodes`,
+    apply the threshold rule to its mean return and start a new window.
 
     `return_sum` and `episodes` are totals over all devices (psum them first), so every
-    device takes the same decision. With no finished episode nothing changes.
+    device takes the same decision. `min_episodes` <= 1 decides on every iteration that
+    finished an episode. With no finished episode nothing changes.
     """
-    mean_return = return_sum / jnp.maximum(episodes, 1.0)
-    passed = (episodes > 0) & (mean_return > state.threshold) & jnp.any(state.mu < 1.0)
+    pooled = jnp.where(state.last_episodes > 0, state.last_mean_return * state.last_episodes, 0.0)
+    pooled = pooled + jnp.where(episodes > 0, return_sum, 0.0)
+    count = state.last_episodes + episodes
+    mean_return = jnp.where(count > 0, pooled / jnp.maximum(count, 1.0), jnp.nan)
+    decide = (episodes > 0) & (count >= min_episodes)
+    passed = decide & (mean_return > state.threshold) & jnp.any(state.mu < 1.0)
     mu = jnp.where(passed, jnp.minimum(1.0, state.mu + state.step), state.mu)
     return state.replace(
         mu=mu,
         advances=state.advances + passed.astype(jnp.int32),
-        last_mean_return=jnp.where(episodes > 0, mean_return, state.last_mean_return),
-        last_episodes=jnp.asarray(episodes, jnp.float32),
+        last_mean_return=jnp.where(count > 0, mean_return, state.last_mean_return),
+        last_episodes=jnp.where(decide, 0.0, count).astype(jnp.float32),
     )

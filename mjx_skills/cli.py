@@ -119,6 +119,13 @@ def build_parser() -> argparse.ArgumentParser:
         dest="curriculum_step",
         help="how much mu grows per advance, in (0, 1] (default: the task's)",
     )
+    t.add_argument(
+        "--curriculum-window",
+        type=_finite_float,
+        dest="curriculum_window",
+        metavar="W",
+        help="finished episodes pooled per decision, per env (default 1; 0: each iteration's)",
+    )
     t.add_argument("--devices", type=_positive_int, help="use the first N local devices")
     t.add_argument(
         "--task-option",
@@ -261,6 +268,7 @@ def _train_config(args):
         "mu_init": args.mu_init,
         "curriculum_threshold": args.curriculum_threshold,
         "curriculum_step": args.curriculum_step,
+        "curriculum_window": args.curriculum_window,
         "max_minutes": args.max_minutes,
     }
     if args.resume is not None:

@@ -15,6 +15,8 @@ from typing import Any
 from mjx_skills.env import EnvConfig
 from mjx_skills.ppo import PPOConfig
 
+MAX_CURRICULUM_WINDOW = 100.0  # episodes per env per decision
+
 
 @dataclasses.dataclass(frozen=True)
 class TrainConfig:
@@ -35,12 +37,21 @@ class TrainConfig:
     # is much less noisy than the one it was chosen with, may want another
     curriculum_threshold: float | None = None
     curriculum_step: float | None = None
+    # how many finished episodes the rule pools before each decision, in units of num_envs
+    # (1: about one per env; 0: each iteration's, as before the window; see
+    # curricula/threshold.py for why one iteration's episodes mislead)
+    curriculum_window: float = 1.0
     ppo: PPOConfig = PPOConfig()
     env: EnvConfig = EnvConfig()
 
     @property
     def iterations(self) -> int:
         return max(1, math.ceil(self.total_steps / self.ppo.env_steps_per_iteration))
+
+    @property
+    def curriculum_min_episodes(self) -> float:
+        """Finished episodes (all devices) that each curriculum decision pools."""
+        return max(1.0, self.curriculum_window * self.ppo.num_envs)
 
     def validate(self, num_devices: int = 1) -> None:
         if not 1 <= self.total_steps <= 10**15:
@@ -60,6 +71,11 @@ class TrainConfig:
             raise ValueError(f"curriculum threshold must be finite, got {r_bar}")
         if self.curriculum_step is not None and not 0.0 < self.curriculum_step <= 1.0:
             raise ValueError(f"curriculum step must be in (0, 1], got {self.curriculum_step}")
+        if not 0.0 <= self.curriculum_window <= MAX_CURRICULUM_WINDOW:
+            raise ValueError(
+                f"curriculum window must be in [0, {MAX_CURRICULUM_WINDOW:g}], "
+                f"got {self.curriculum_window}"
+            )
         if not 0 <= self.seed < 2**31:
             raise ValueError(f"seed must be in [0, 2^31), got {self.seed}")
         from mjx_skills.tasks import get_task

@@ -337,8 +337,11 @@ def sgd(loss_fn, optimizer, params, opt_state, normalizer, data, key, cfg: PPOCo
     return params, opt_state, jax.tree.map(jnp.mean, metrics)
 
 
-def make_iteration(env: Env, networks, optimizer, cfg: PPOConfig, mesh: Mesh):
-    """Build the jitted, data-parallel PPO iteration: `TrainState -> (TrainState, metrics)`."""
+def make_iteration(
+    env: Env, networks, optimizer, cfg: PPOConfig, mesh: Mesh, curriculum_min_episodes: float = 1.0
+):
+    """Build the jitted, data-parallel PPO iteration: `TrainState -> (TrainState, metrics)`.
+    Each curriculum decision pools `curriculum_min_episodes` finished episodes (all devices)."""
     make_policy = ppo_networks.make_inference_fn(networks)
     loss_fn = functools.partial(
         ppo_losses.compute_ppo_loss,
@@ -367,10 +370,12 @@ def make_iteration(env: Env, networks, optimizer, cfg: PPOConfig, mesh: Mesh):
         if cfg.normalize_observations:
             normalizer = update_normalizer(normalizer, data.observation)
 
-        # 3. Curriculum: the threshold rule on the episodes that finished, all devices.
+        # 3. Curriculum: the threshold rule on a window of finished episodes, all devices.
         counted = counted_episodes(outs, mu)
         totals = jax.lax.psum(episode_totals(outs, counted), AXIS)
-        curriculum = threshold.advance(ts.curriculum, totals["return_sum"], totals["episodes"])
+        curriculum = threshold.advance(
+            ts.curriculum, totals["return_sum"], totals["episodes"], curriculum_min_episodes
+        )
 
         # 4. SGD epochs on the batch-major data.
         data = jax.tree.map(lambda x: jnp.swapaxes(x, 0, 1), data)

@@ -53,7 +53,13 @@ class Run:
         devices = tuple(devices if devices is not None else jax.local_devices())
         config.validate(len(devices))
         parts = _build(
-            config.task, config.task_options, config.ppo, config.env, config.eval_envs, devices
+            config.task,
+            config.task_options,
+            config.ppo,
+            config.env,
+            config.eval_envs,
+            config.curriculum_min_episodes,
+            devices,
         )
         return cls(config, *parts)
 
@@ -109,7 +115,13 @@ class Run:
 
 @functools.lru_cache(maxsize=8)
 def _build(
-    task: str, options: tuple, ppo_cfg: ppo.PPOConfig, env_cfg, eval_envs: int, devices: tuple
+    task: str,
+    options: tuple,
+    ppo_cfg: ppo.PPOConfig,
+    env_cfg,
+    eval_envs: int,
+    curriculum_min_episodes: float,
+    devices: tuple,
 ):
     """Env, networks and compiled functions, shared by runs of the same shape (a resumed
     run in the same process reuses the compiled iteration)."""
@@ -117,7 +129,7 @@ def _build(
     networks = ppo.make_networks(env, ppo_cfg)
     optimizer = ppo.make_optimizer(ppo_cfg)
     mesh = ppo.make_mesh(list(devices))
-    iteration = ppo.make_iteration(env, networks, optimizer, ppo_cfg, mesh)
+    iteration = ppo.make_iteration(env, networks, optimizer, ppo_cfg, mesh, curriculum_min_episodes)
     evaluate = ppo.make_evaluator(env, networks, eval_envs)
     return env, networks, optimizer, mesh, iteration, evaluate
 
@@ -307,6 +319,7 @@ def train(
                 it += 1
                 dt = time.perf_counter() - t0
                 mu = float(jnp.mean(state.curriculum.mu))
+                window = float(state.curriculum.last_mean_return)  # what the rule compares
                 row = {
                     "iteration": it,
                     "env_steps": it * batch,
@@ -316,6 +329,8 @@ def train(
                     "curriculum_value": float(spec.value(mu)),
                     spec.quantity.replace(" ", "_"): float(spec.value(mu)),  # e.g. target_speed
                     **{k: float(f(mu)) for k, f in spec.also.items()},  # e.g. assist_force_N
+                    "curriculum_return": window if math.isfinite(window) else None,
+                    "curriculum_episodes": float(state.curriculum.last_episodes),
                     **metrics_row(metrics),
                 }
                 if it == start + 1:

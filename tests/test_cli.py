@@ -70,6 +70,8 @@ def tiny_run_dir(path, **fields):
         (["locomotion", "--curriculum-step", "0"], "curriculum step must be in (0, 1]"),
         (["locomotion", "--curriculum-step", "1.5"], "curriculum step must be in (0, 1]"),
         (["locomotion", "--curriculum-threshold", "inf"], "--curriculum-threshold"),
+        (["locomotion", "--curriculum-window", "-1"], "curriculum window must be in [0, 100]"),
+        (["locomotion", "--curriculum-window", "nan"], "--curriculum-window"),
         (["locomotion", "--filter-cutoff", "8"], "filter cutoff"),
         (["locomotion", "--action-scale", "0"], "action scale must be in (0, 3] rad"),
         (["backflip", "--action-scale", "3.5"], "action scale must be in (0, 3] rad"),

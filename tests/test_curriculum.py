@@ -19,10 +19,12 @@ def advance(request):
     return threshold.advance if request.param == "eager" else JIT_ADVANCE
 
 
-def _call(advance, state, mean_return, episodes):
+def _call(advance, state, mean_return, episodes, min_episodes=1.0):
     """Advance on `episodes` episodes whose returns average `mean_return` (float32 exact)."""
     episodes = f32(episodes)
-    return advance(state, jnp.asarray(f32(mean_return) * episodes), jnp.asarray(episodes))
+    return advance(
+        state, jnp.asarray(f32(mean_return) * episodes), jnp.asarray(episodes), min_episodes
+    )
 
 
 def test_init():
@@ -61,7 +63,7 @@ def test_above_threshold_advances_by_exactly_step(advance, episodes):
     assert float(s2.mu) == f32(0.3) + f32(STEP)
     assert int(s2.advances) == 1
     assert float(s2.last_mean_return) == pytest.approx(float(just_above))
-    assert float(s2.last_episodes) == episodes
+    assert float(s2.last_episodes) == 0.0  # decided: the next window starts empty
 
 
 @pytest.mark.parametrize("mean_return", [THRESHOLD, THRESHOLD - 1e-3, -10.0])
@@ -71,7 +73,7 @@ def test_at_or_below_threshold_does_not_advance(advance, mean_return):
     assert float(s2.mu) == float(s.mu)
     assert int(s2.advances) == 0
     assert float(s2.last_mean_return) == pytest.approx(mean_return)
-    assert float(s2.last_episodes) == 4
+    assert float(s2.last_episodes) == 0.0
 
 
 def test_no_episodes_changes_nothing(advance):
@@ -139,3 +141,40 @@ def test_jit_matches_eager():
             np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
         s = b
     assert int(s.advances) == 2
+
+
+def test_window_pools_episodes_until_it_is_full(advance):
+    s = threshold.init(THRESHOLD, STEP, mu=0.3)
+    s = _call(advance, s, 5.0, 4, min_episodes=10)  # 4 of 10: no decision yet
+    assert float(s.mu) == f32(0.3) and float(s.last_episodes) == 4
+    s = _call(advance, s, 5.0, 4, min_episodes=10)  # 8 of 10
+    assert float(s.mu) == f32(0.3) and float(s.last_episodes) == 8
+    assert float(s.last_mean_return) == pytest.approx(5.0)
+    s = _call(advance, s, 0.0, 4, min_episodes=10)  # 12: mean (20 + 20 + 0) / 12 = 3.33
+    assert float(s.last_mean_return) == pytest.approx(40.0 / 12.0)
+    assert float(s.mu) == f32(0.3) + f32(STEP) and int(s.advances) == 1
+    assert float(s.last_episodes) == 0.0  # the next window starts empty
+    s = _call(advance, s, 10.0, 9, min_episodes=10)  # a new window: not full yet
+    assert int(s.advances) == 1 and float(s.last_episodes) == 9
+    assert float(s.last_mean_return) == pytest.approx(10.0)
+
+
+def test_window_sees_the_falls_that_one_iteration_misses(advance):
+    """In-phase envs: the falls end in one iteration, the survivors in a later one. One
+    iteration's mean of the survivors passes R_bar; the window's mean of all does not."""
+    falls, survivors = (0.0, 6), (5.0, 6)  # (mean return, episodes)
+    per_iteration = _call(advance, threshold.init(THRESHOLD, STEP), *falls)
+    per_iteration = _call(advance, per_iteration, *survivors)
+    assert int(per_iteration.advances) == 1
+    pooled = _call(advance, threshold.init(THRESHOLD, STEP), *falls, min_episodes=12)
+    pooled = _call(advance, pooled, *survivors, min_episodes=12)
+    assert float(pooled.last_mean_return) == pytest.approx(2.5)  # decided, below 3.0
+    assert int(pooled.advances) == 0 and float(pooled.last_episodes) == 0.0
+
+
+def test_window_waits_through_iterations_without_episodes(advance):
+    s = _call(advance, threshold.init(THRESHOLD, STEP), 4.0, 3, min_episodes=6)
+    s = advance(s, jnp.float32(1e6), jnp.float32(0.0), 6.0)  # none finished: nothing counts
+    assert float(s.last_episodes) == 3 and float(s.last_mean_return) == pytest.approx(4.0)
+    s = _call(advance, s, 4.0, 3, min_episodes=6)
+    assert int(s.advances) == 1

@@ -661,6 +661,8 @@ TRAIN = Grammar(
         "--filter-cutoff": _pick(["5.0", "7.4"], ["7.5", "0"] + BAD_FLOAT),
         "--action-scale": _pick(["0.5", "0.8", "3"], ["0", "3.5"] + BAD_FLOAT),
         "--mu-init": _pick(["0", "0.5", "1"], ["1.5", "-0.1"] + BAD_FLOAT),
+        # valid: the default only (another window compiles another iteration)
+        "--curriculum-window": _pick(["1"], ["-1", "101"] + BAD_FLOAT),
         "--devices": _pick(["1"], ["0", "2", HUGE] + BAD_INT),
         "--impl": _pick(["jax"], ["cuda", ""] + ([] if HAS_WARP else ["warp"])),
         "--resume": _pick(["@RUN"], ["nope", "afile", "emptydir", "@NOCKPT", "@BADCONFIG"]),

@@ -349,23 +349,57 @@ LEARN_ITERATIONS = 300
 LEARN_SEEDS = (0, 1, 2)
 
 
-def learning_gains(cfg, root) -> dict[str, float]:
-    """Window means (iterations 1-50 vs 201-300) of the tracking reward and of the whole
-    per-step reward, averaged over seeds; the same compiled iteration for every seed."""
-    penalty = float(get_task(cfg.task).params(np.float32(0.0)).termination_penalty)
+@pytest.fixture(scope="module")
+def learning_runs(cfg, tmp_path_factory) -> dict[int, list[dict]]:
+    """LEARN_ITERATIONS of the tiny config per seed: each seed's metrics rows; the same
+    compiled iteration for every seed."""
+    root = tmp_path_factory.mktemp("learning")
     steps = cfg.ppo.env_steps_per_iteration
-    gains = {"tracking": [], "reward": []}
+    runs = {}
     for seed in LEARN_SEEDS:
         c = override(cfg, seed=seed, total_steps=LEARN_ITERATIONS * steps, checkpoint_every=10**6)
         train(c, root / f"seed{seed}", say=quiet)
-        rows = logs.read_metrics(root / f"seed{seed}")
-        assert len(rows) == LEARN_ITERATIONS
+        runs[seed] = logs.read_metrics(root / f"seed{seed}")
+        assert len(runs[seed]) == LEARN_ITERATIONS
+    return runs
+
+
+def learning_gains(cfg, runs: dict[int, list[dict]]) -> dict[str, float]:
+    """Window means (iterations 1-50 vs 201-300) of the tracking reward and of the whole
+    per-step reward, averaged over seeds."""
+    penalty = float(get_task(cfg.task).params(np.float32(0.0)).termination_penalty)
+    steps = cfg.ppo.env_steps_per_iteration
+    gains = {"tracking": [], "reward": []}
+    for rows in runs.values():
         first, last = rows[:50], rows[200:]
         track = [r["reward/forward_velocity_tracking"] for r in rows]
         gains["tracking"].append(np.mean(track[200:]) - np.mean(track[:50]))
         rew = [per_step_reward(r, steps, penalty) for r in first + last]
         gains["reward"].append(np.mean(rew[len(first) :]) - np.mean(rew[: len(first)]))
     return {k: float(np.mean(v)) for k, v in gains.items()}
+
+
+def test_the_curriculum_decides_on_windows_of_num_envs_episodes(cfg, learning_runs):
+    """The jitted loop pools finished episodes until num_envs of them (the default window)
+    have come, over as many iterations as that takes, then decides and starts again: the
+    logged window follows that rule exactly, iteration by iteration."""
+    need = cfg.curriculum_min_episodes
+    assert need == cfg.ppo.num_envs == 16
+    pooled_over = []  # iterations with finished episodes that each decided window pooled
+    for rows in learning_runs.values():
+        count, total, span = 0.0, 0.0, 0
+        for r in rows:
+            span += r["episodes"] > 0
+            count += r["episodes"]
+            total += r["episodes"] * (r["episode_return"] or 0.0)
+            if count:
+                assert r["curriculum_return"] == pytest.approx(total / count, rel=1e-4, abs=1e-4)
+            if r["episodes"] and count >= need:
+                count, total, pooled_over = 0.0, 0.0, pooled_over + [span]
+                span = 0
+            assert r["curriculum_episodes"] == count, r["iteration"]
+    # one iteration's episodes would make every span 1
+    assert len(pooled_over) >= 10 and max(pooled_over) > 1, pooled_over
 
 
 def test_time_limit_stops_with_a_checkpoint_and_resumes(cfg, tmp_path):
@@ -433,13 +467,13 @@ def test_eval_of_a_missing_run(tmp_path, capsys):
     assert "not a run dir" in capsys.readouterr().err
 
 
-def test_ppo_improves_the_return(cfg, tmp_path):
+def test_ppo_improves_the_return(cfg, learning_runs):
     """~77k env steps per seed, 16 envs: the policy learns to stay up and to move towards
     the target speed. Per seed the gains are noisy (one seed's initial policy rarely falls),
     so the assertion is on the mean over three seeds. Measured on 2 CPU cores with the
     preset's learning rate: tracking +0.0011, reward +0.0055 per step; with a broken learner
     (learning_rate 1e-7 or 3e-6) +0.00009 / +0.0004, so both thresholds fail."""
-    gains = learning_gains(cfg, tmp_path)
+    gains = learning_gains(cfg, learning_runs)
     assert gains["tracking"] > 0.0004, gains
     assert gains["reward"] > 0.0015, gains
 
