@@ -120,6 +120,21 @@ def run_one(spec: str, a: argparse.Namespace) -> dict:
     rows = logs.read_metrics(run_dir)
     ev = evaluate_run(run_dir, mu=1.0, episodes=a.episodes, seed=a.seed)
     best = evaluate_run(run_dir, mu=1.0, episodes=a.episodes, seed=a.seed, best=True)
+    # the final checkpoint's sampled actions (what training rolls out), at mu = 1 and at the
+    # mu it reached: a skill the policy's mode misses can show here
+    final_mu = round(rows[-1]["mu"], 4)
+    sampled = {
+        f"mu_{mu:g}": round(
+            evaluate_run(
+                run_dir, mu=mu, episodes=a.episodes, seed=a.seed, write=False, stochastic=True
+            )["success_rate"],
+            4,
+        )
+        for mu in sorted({1.0, final_mu})
+    }
+    mode_at_final_mu = evaluate_run(
+        run_dir, mu=final_mu, episodes=a.episodes, seed=a.seed, write=False
+    )["success_rate"]
     best_row = next(r for r in rows if r["iteration"] == best["checkpoint"])
     spec_value = f"{ev['curriculum_value']:g} {ev['curriculum_unit']}"
     if (run_dir / logs.CURVE).exists():
@@ -137,7 +152,9 @@ def run_one(spec: str, a: argparse.Namespace) -> dict:
         "success_rate": round(ev["success_rate"], 4),
         "episodes": ev["episodes"],
         "eval_return": round(ev["return"], 3),
-        "final_mu": round(rows[-1]["mu"], 4),
+        "final_mu": final_mu,
+        "success_rate_at_final_mu": round(mode_at_final_mu, 4),
+        "sampled_success_rate": sampled,
         # the best checkpoint (by evaluation at mu = 1 during training), evaluated the same
         "best": {
             "success_rate": round(best["success_rate"], 4),
