@@ -75,6 +75,13 @@ WEIGHTS = {
 # at the obstacle or runs into it (contact costs 0.1 a step). The step of 0.02 raises the
 # obstacle by 9 mm (0.45 m over 50 advances): a policy that clears one height clears the
 # next with the same motion, scaled slightly.
+# Measured (15-min H200 run, commit 896988d, episode-weighted over stretches of ~400
+# iterations): mean return 5.6-5.7 at 50-60 % success, 5.2 at 36 %; survivors alone (62-70 %
+# success) averaged ~6.1. The rule then decided on one iteration's episodes, which were
+# survivors, and advanced at those true means until the policy collapsed at 0.32 m. Since
+# the rule pools num_envs episodes (curricula/threshold.py), 6.0 is the mean over all
+# episodes, falls included: by the numbers above, ~75 % success at each height (an
+# extrapolation). Untested on a GPU; 5.5 (~50 %) is the next value to try beside it.
 THRESHOLD = 6.0
 STEP = 0.02
 
