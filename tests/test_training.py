@@ -580,11 +580,13 @@ DATA_PARALLEL = textwrap.dedent(
     from mjx_skills.train import Run
 
     devices = jax.devices()
-    cfg = override(PRESETS["tiny"], seed=3)  # 16 envs: 8 per device, 2 minibatches of 4
+    # 16 envs: 8 per device, 2 minibatches of 4; a curriculum window of 8 episodes
+    cfg = override(PRESETS["tiny"], seed=3, curriculum_window=0.5)
     run = Run.build(cfg, devices)
     state = jax.device_get(run.initial_state())
-    # Episodes end in the first iteration only on the first device's envs, so the second
-    # device advances mu only if the curriculum statistics are reduced across devices.
+    # Episodes end in the first iteration only on the first device's envs (8: the window),
+    # so the second device advances mu only if the curriculum statistics are reduced
+    # across devices.
     local = cfg.ppo.num_envs // len(devices)
     steps = np.zeros(cfg.ppo.num_envs, np.int32)
     steps[:local] = run.env.task.episode_length - 4
