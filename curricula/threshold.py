@@ -14,6 +14,8 @@ the iterations before), while the mean over all its episodes was 5.2-5.8 and fel
 obstacle grew, until at 0.32 m the policy gave up running (benchmarks/results/skills.json,
 running_jump). Only episodes begun at the current mu count (`ppo.counted_episodes`), so
 after an advance a window fills once the envs have restarted and finished an episode.
+Each task declares its window (`CurriculumSpec.window`, in units of num_envs); the flips
+decide per iteration (tasks/rotation.py says why).
 """
 
 from __future__ import annotations

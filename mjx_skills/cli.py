@@ -124,7 +124,7 @@ def build_parser() -> argparse.ArgumentParser:
         type=_finite_float,
         dest="curriculum_window",
         metavar="W",
-        help="finished episodes pooled per decision, per env (default 1; 0: each iteration's)",
+        help="episodes pooled per decision, per env (0: each iteration's; default: the task's)",
     )
     t.add_argument("--devices", type=_positive_int, help="use the first N local devices")
     t.add_argument(

@@ -38,9 +38,9 @@ class TrainConfig:
     curriculum_threshold: float | None = None
     curriculum_step: float | None = None
     # how many finished episodes the rule pools before each decision, in units of num_envs
-    # (1: about one per env; 0: each iteration's, as before the window; see
-    # curricula/threshold.py for why one iteration's episodes mislead)
-    curriculum_window: float = 1.0
+    # (1: about one per env; 0: each iteration's; None: the task's; see
+    # curricula/threshold.py for why one iteration's episodes can mislead)
+    curriculum_window: float | None = None
     ppo: PPOConfig = PPOConfig()
     env: EnvConfig = EnvConfig()
 
@@ -48,10 +48,15 @@ class TrainConfig:
     def iterations(self) -> int:
         return max(1, math.ceil(self.total_steps / self.ppo.env_steps_per_iteration))
 
-    @property
     def curriculum_min_episodes(self) -> float:
-        """Finished episodes (all devices) that each curriculum decision pools."""
-        return max(1.0, self.curriculum_window * self.ppo.num_envs)
+        """Finished episodes (all devices) that each curriculum decision pools: the
+        config's window, or the task's, times num_envs."""
+        from mjx_skills.tasks import get_task
+
+        window = self.curriculum_window
+        if window is None:
+            window = get_task(self.task, dict(self.task_options)).curriculum.window
+        return max(1.0, window * self.ppo.num_envs)
 
     def validate(self, num_devices: int = 1) -> None:
         if not 1 <= self.total_steps <= 10**15:
@@ -71,10 +76,10 @@ class TrainConfig:
             raise ValueError(f"curriculum threshold must be finite, got {r_bar}")
         if self.curriculum_step is not None and not 0.0 < self.curriculum_step <= 1.0:
             raise ValueError(f"curriculum step must be in (0, 1], got {self.curriculum_step}")
-        if not 0.0 <= self.curriculum_window <= MAX_CURRICULUM_WINDOW:
+        window = self.curriculum_window
+        if window is not None and not 0.0 <= window <= MAX_CURRICULUM_WINDOW:
             raise ValueError(
-                f"curriculum window must be in [0, {MAX_CURRICULUM_WINDOW:g}], "
-                f"got {self.curriculum_window}"
+                f"curriculum window must be in [0, {MAX_CURRICULUM_WINDOW:g}], got {window}"
             )
         if not 0 <= self.seed < 2**31:
             raise ValueError(f"seed must be in [0, 2^31), got {self.seed}")

@@ -34,6 +34,9 @@ class CurriculumSpec:
     threshold: float  # R_bar: mean episodic return that earns an advance
     step: float  # how much mu grows per advance
     value: Callable[[jax.Array], jax.Array]  # mu -> the quantity, in `unit`
+    # finished episodes the rule pools per decision, in units of num_envs (1: about one per
+    # env; 0: each iteration's; see curricula/threshold.py)
+    window: float = 1.0
     # other quantities mu sets, logged beside it: {"name_unit": mu -> value}
     also: Mapping[str, Callable[[jax.Array], jax.Array]] = dataclasses.field(default_factory=dict)
 
@@ -80,6 +83,7 @@ class Task:
             "episode_length": self.episode_length,
             "threshold": c.threshold,
             "step": c.step,
+            "curriculum_window": c.window,
             "action_scale": self.action_scale,
         }
 

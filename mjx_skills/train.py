@@ -58,7 +58,7 @@ class Run:
             config.ppo,
             config.env,
             config.eval_envs,
-            config.curriculum_min_episodes,
+            config.curriculum_min_episodes(),
             devices,
         )
         return cls(config, *parts)

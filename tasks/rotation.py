@@ -103,6 +103,18 @@ def flipped(m: Memory) -> jax.Array:
     return (m.max_rotation >= FULL_TURN) & (m.airborne_rotation >= AIRBORNE_TURN)
 
 
+# The flips decide on each iteration's finished episodes (no window). Their R_bar 4.5 and
+# step were chosen and measured that way, and that way the penalty for a bad landing ramps
+# up on the survivors' iterations before most sampled landings hold: the CPU backflip and
+# the H100 barrel roll reached mu = 1 and landed 97-100 % there (README). Pooling num_envs
+# episodes asks that few sampled episodes fall at each penalty. A CPU backflip (seed 0, 128
+# envs, lr 1e-3, step 0.3) then sat at mu 0.6 from iteration 1117 to 1801 (111 decisions,
+# window means 1.0-4.0), though its mode had learned to land: its best checkpoint (1520) landed
+# 96.6 % of 500 episodes at mu = 1. With the per-iteration rule, the same settings (commit
+# 36f9798) reached mu = 1 at iteration 1134 (benchmarks/results/curriculum_window_cpu.json).
+CURRICULUM_WINDOW = 0.0
+
+
 def make_rotation_task(
     name: str,
     description: str,
@@ -194,6 +206,7 @@ def make_rotation_task(
             threshold=threshold,
             step=step,
             value=curriculum.termination_penalty,
+            window=CURRICULUM_WINDOW,
         ),
         params=params,
         reward=reward,

@@ -307,6 +307,18 @@ def test_curriculum_threshold_and_step_from_the_config(cfg):
     assert float(state.mu) == 0.0
 
 
+def test_curriculum_window_from_the_task_or_the_config(cfg):
+    """The window (episodes per decision) is the task's unless the config sets one: the
+    flips decide on each iteration's episodes, the others pool num_envs of them."""
+    n = cfg.ppo.num_envs
+    assert cfg.curriculum_min_episodes() == n  # locomotion: the default window, 1
+    for flip in ("backflip", "barrel_roll"):
+        assert override(cfg, task=flip).curriculum_min_episodes() == 1.0
+    assert override(cfg, task="running_jump").curriculum_min_episodes() == n
+    assert override(cfg, task="backflip", curriculum_window=2.0).curriculum_min_episodes() == 2 * n
+    assert override(cfg, curriculum_window=0.0).curriculum_min_episodes() == 1.0
+
+
 def test_checkpoint_from_before_a_config_field_existed(cfg, template, run_a, tmp_path):
     """A run saved before ppo.desired_kl existed trained at a fixed rate, the field's
     default: it resumes (it read as 'another run: desired_kl None vs 0.0'), but not into a
@@ -383,7 +395,7 @@ def test_the_curriculum_decides_on_windows_of_num_envs_episodes(cfg, learning_ru
     """The jitted loop pools finished episodes until num_envs of them (the default window)
     have come, over as many iterations as that takes, then decides and starts again: the
     logged window follows that rule exactly, iteration by iteration."""
-    need = cfg.curriculum_min_episodes
+    need = cfg.curriculum_min_episodes()
     assert need == cfg.ppo.num_envs == 16
     pooled_over = []  # iterations with finished episodes that each decided window pooled
     for rows in learning_runs.values():
