@@ -211,6 +211,10 @@ def test_tasks_json(capsys):
     assert by_name["running_jump"]["options"] == {"obstacle_height": 0.4}
     assert by_name["locomotion"]["options"] == {}
     assert by_name["backflip"]["action_scale"] == 0.8
+    # the flips decide per iteration, the environment-driven tasks on num_envs episodes
+    assert by_name["backflip"]["curriculum_window"] == by_name["barrel_roll"]["curriculum_window"]
+    assert by_name["backflip"]["curriculum_window"] == 0.0
+    assert by_name["running_jump"]["curriculum_window"] == 1.0
     assert err == ""
 
 
