@@ -308,6 +308,7 @@ def test_task_summary():
         "episode_length": 500,
         "threshold": loco.THRESHOLD,
         "step": loco.STEP,
+        "curriculum_window": 1.0,
         "action_scale": 0.5,
     }
     assert isinstance(s["description"], str) and s["description"]
