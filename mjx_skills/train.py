@@ -23,6 +23,7 @@ from concurrent.futures import ThreadPoolExecutor
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from mjx_skills import checkpoint, logs, ppo
 from mjx_skills.config import TrainConfig, with_task_defaults
@@ -315,11 +316,12 @@ def train(
             while it < total:
                 t0 = time.perf_counter()
                 state, metrics = run.iteration(state)
-                metrics = jax.device_get(metrics)
+                # one transfer: the iteration's metrics and the curriculum it left
+                metrics, curriculum = jax.device_get((metrics, state.curriculum))
                 it += 1
                 dt = time.perf_counter() - t0
-                mu = float(jnp.mean(state.curriculum.mu))
-                window = float(state.curriculum.last_mean_return)  # what the rule compares
+                mu = float(np.mean(curriculum.mu))
+                window = float(curriculum.last_mean_return)  # what the rule compares
                 row = {
                     "iteration": it,
                     "env_steps": it * batch,
@@ -330,7 +332,7 @@ def train(
                     spec.quantity.replace(" ", "_"): float(spec.value(mu)),  # e.g. target_speed
                     **{k: float(f(mu)) for k, f in spec.also.items()},  # e.g. assist_force_N
                     "curriculum_return": window if math.isfinite(window) else None,
-                    "curriculum_episodes": float(state.curriculum.last_episodes),
+                    "curriculum_episodes": float(curriculum.last_episodes),
                     **metrics_row(metrics),
                 }
                 if it == start + 1:
