@@ -132,9 +132,10 @@ def run_one(spec: str, a: argparse.Namespace) -> dict:
         )
         for mu in sorted({1.0, final_mu})
     }
-    mode_at_final_mu = evaluate_run(
-        run_dir, mu=final_mu, episodes=a.episodes, seed=a.seed, write=False
-    )["success_rate"]
+    mode_at_final_mu = ev["success_rate"]  # at mu = 1: the evaluation above
+    if final_mu != 1.0:
+        at = evaluate_run(run_dir, mu=final_mu, episodes=a.episodes, seed=a.seed, write=False)
+        mode_at_final_mu = at["success_rate"]
     best_row = next(r for r in rows if r["iteration"] == best["checkpoint"])
     spec_value = f"{ev['curriculum_value']:g} {ev['curriculum_unit']}"
     if (run_dir / logs.CURVE).exists():
