@@ -16,13 +16,13 @@ WEIGHTS = {
     "joint_torque_l2": -2e-4,
 }
 # R_bar: a full turn earns up to 2 pi ~ 6.3 of rotation reward (dt-scaled, paid until the
-# turn is done), a flip with a third of its turn on the ground ~5.2, a tumble over the legs
-# ~3.1 (rotation on the ground pays half, and a tumble earns no upright_after_turn); a flip
-# landed upright adds up to 2 per second on its feet (weight 2: a third of the turn's
+# turn is done), a flip with a third of its turn on the ground ~4.7, a tumble over the legs
+# ~1.6 (rotation on the ground pays GROUND_SHARE, and a tumble earns no upright_after_turn);
+# a flip landed upright adds up to 2 per second on its feet (weight 2: a third of the turn's
 # worth, enough to pull the landing upright). 4.5 asks that most episodes nearly complete a
-# flip before the penalty for a bad landing grows, and no tumble passes it; a step of 0.1
-# adds 1.0 of penalty at a time (max 10), small beside the flip's reward, so a policy that
-# lands most flips keeps passing R_bar.
+# flip before the penalty for a bad landing grows, and nothing short of a flip passes it
+# (below); a step of 0.1 adds 1.0 of penalty at a time (max 10), small beside the flip's
+# reward, so a policy that lands most flips keeps passing R_bar.
 THRESHOLD = 4.5
 STEP = 0.1
 # Joint-target reach, rad per unit of action (the default is 0.5). The first full turn is
@@ -34,6 +34,14 @@ STEP = 0.1
 # (H200, 2048 envs, R_bar overridden to 4.0, seed 0) 0.8 turned early but settled on a back
 # walkover, which success rejects (benchmarks/results/skills.json).
 ACTION_SCALE = 0.8
+# Rotation with a foot or calf down pays a quarter (the shared default is a half). A back
+# walkover (the full turn, under AIRBORNE_TURN of it in flight: no flip, no landing term)
+# then earns at most pi + pi/4 ~ 3.9, below R_bar. At a half it earned up to pi + pi/2 ~ 4.7,
+# above R_bar, and three of four H100/H200 runs (128 envs, 5 min) drifted to it once the
+# penalty made sampled landings costly: their turns kept 2 pi while the part in flight
+# fell from ~4 rad to 1.3-2.9, success to 0, and mu still advanced on the walkover's
+# ~4.4 (benchmarks/results/skills.json, backflip `previous`).
+GROUND_SHARE = 0.25
 
 TASK = make_rotation_task(
     name="backflip",
@@ -44,4 +52,5 @@ TASK = make_rotation_task(
     threshold=THRESHOLD,
     step=STEP,
     action_scale=ACTION_SCALE,
+    ground_share=GROUND_SHARE,
 )

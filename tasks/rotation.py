@@ -11,8 +11,9 @@ Reward terms (sign-free; weights in the task file):
   at `max_rate`, paid only for new progress in the turn (rotation beyond the episode's
   furthest, up to the full turn): rocking back and forth, or spinning on after the
   turn, does not pay; at most 2 pi of it per episode;
-  rotation with a foot or calf on the floor pays `GROUND_SHARE` of it (the take-off and
-  landing earn, but a tumble over the legs earns half what a flip does);
+  rotation with a foot or calf on the floor pays a share of it (`ground_share`, per
+  task; the take-off and landing earn, but a tumble over the legs earns less than a
+  flip);
 - `off_axis_rate_l2`: squared angular velocity about the two axes that must stay still
   (roll and yaw for a backflip, pitch and yaw for a barrel roll), each rate clipped
   at `max_rate` like the reward's (yaw is among them since a CPU-trained barrel roll
@@ -52,7 +53,7 @@ from mjx_skills.task import CONTROL_DT, CurriculumSpec, Task, weighted_reward
 
 FULL_TURN = 2.0 * math.pi
 AIRBORNE_TURN = math.pi  # a real flip turns most of its 2 pi in flight; a tumble, none of it
-GROUND_SHARE = 0.5  # of the rotation reward, while a foot or calf touches the floor
+GROUND_SHARE = 0.5  # the default share of the rotation reward while a foot or calf is down
 AXES = {"roll": 0, "pitch": 1, "yaw": 2}
 FLOOR_PAIRS = tuple(f"{g}_floor" for g in (*GO1.feet, *GO1.calves))  # scene_acrobatics.xml
 
@@ -80,9 +81,11 @@ def on_ground(robot: RobotState) -> jax.Array:
     return touching(robot.contacts)
 
 
-def flight_weighted(rate: jax.Array, grounded: jax.Array) -> jax.Array:
-    """The rotation reward's rate: full in the air, `GROUND_SHARE` of it on the ground."""
-    return rate * jnp.where(grounded, GROUND_SHARE, 1.0)
+def flight_weighted(
+    rate: jax.Array, grounded: jax.Array, ground_share: float = GROUND_SHARE
+) -> jax.Array:
+    """The rotation reward's rate: full in the air, `ground_share` of it on the ground."""
+    return rate * jnp.where(grounded, ground_share, 1.0)
 
 
 def airborne_part(turned: jax.Array, grounded: jax.Array) -> jax.Array:
@@ -130,6 +133,7 @@ def make_rotation_task(
     max_rate: float = 15.0,
     hold_steps: int = 50,
     action_scale: float = 0.5,
+    ground_share: float = GROUND_SHARE,
 ) -> Task:
     """A task: one full turn about `axis` (body frame) in `direction` (+1/-1), landed."""
     spin = AXES[axis]
@@ -145,7 +149,7 @@ def make_rotation_task(
         # barrel roll rock from side to side past R_bar without ever turning 1 rad.
         reached = jnp.minimum(m.rotation + turned(robot), FULL_TURN)
         rate = jnp.clip((reached - m.max_rotation) / CONTROL_DT, 0.0, max_rate)
-        return flight_weighted(rate, on_ground(robot))
+        return flight_weighted(rate, on_ground(robot), ground_share)
 
     def off_axis_rate_l2(robot: RobotState) -> jax.Array:
         return jnp.sum(jnp.square(jnp.clip(robot.trunk_ang_vel[still], -max_rate, max_rate)))

@@ -297,12 +297,62 @@ def test_a_tumble_over_the_legs_is_no_flip():
         assert float(m.airborne_rotation) == 0.0 and not ok
 
 
-def test_rotation_on_the_ground_pays_half():
-    spin = (0.0, -8.0, 0.0)
-    _, air = terms(backflip.TASK, robot(ang_vel=spin))
-    _, ground = terms(backflip.TASK, robot(ang_vel=spin, contacts=FEET_DOWN[2:]))
+@pytest.mark.parametrize(
+    "task, share",
+    [(backflip.TASK, backflip.GROUND_SHARE), (barrel_roll.TASK, rotation.GROUND_SHARE)],
+)
+def test_rotation_on_the_ground_pays_the_task_share(task, share):
+    axis = 1 if task is backflip.TASK else 0
+    spin = _w(axis, -8.0 if task is backflip.TASK else 8.0)
+    _, air = terms(task, robot(ang_vel=spin))
+    _, ground = terms(task, robot(ang_vel=spin, contacts=FEET_DOWN[2:]))
     assert air["rotation_rate"] == pytest.approx(8.0 * DT)
-    assert ground["rotation_rate"] == pytest.approx(rotation.GROUND_SHARE * 8.0 * DT)
+    assert ground["rotation_rate"] == pytest.approx(share * 8.0 * DT)
+
+
+def episode_return(task, states) -> float:
+    """The summed reward of a state sequence, memory updated after each reward as env.py
+    does, at mu = 0 (no termination penalty)."""
+    p = task.params(jnp.float32(0.0))
+
+    def body(m, r):
+        total, _ = task.reward(r, jnp.zeros(12), jnp.zeros(12), p, m)
+        return task.update_memory(m, r, p), total
+
+    _, rewards = jax.lax.scan(body, task.init_memory(), states)
+    return float(jnp.sum(rewards))
+
+
+def walkover(airborne_steps: int, steps: int = 50, hold: int = 150):
+    """A full backward turn over `steps`, the rear feet down for all but the last
+    `airborne_steps` of it, then `hold` steps on the feet, level."""
+    rate = -2 * math.pi / (steps * DT)
+    states = [
+        robot(
+            0.4,
+            quat(1, -2 * math.pi * (i + 1) / steps),
+            ang_vel=(0.0, rate, 0.0),
+            contacts=() if i >= steps - airborne_steps else FEET_DOWN[2:],
+        )
+        for i in range(steps)
+    ]
+    states += [robot(0.25, quat(1, 0.0), contacts=FEET_DOWN) for _ in range(hold)]
+    return jax.tree.map(lambda *x: jnp.stack(x), *states)
+
+
+def test_only_a_flip_passes_the_backflip_r_bar():
+    """A back walkover with just under half its turn in flight (24 of 50 steps: 3.02 rad)
+    is no flip, and its return stays below R_bar (at a ground share of 1/2 it earned 4.65,
+    above it); the same turn with 26 steps in flight is a flip and passes."""
+    below = walkover(airborne_steps=24)
+    m, ok = play(backflip.TASK, below)
+    assert float(m.airborne_rotation) < rotation.AIRBORNE_TURN and not ok
+    assert episode_return(backflip.TASK, below) == pytest.approx(3.02 + 0.25 * 3.27, abs=0.02)
+    assert episode_return(backflip.TASK, below) < backflip.THRESHOLD
+    flip = walkover(airborne_steps=26)
+    m, ok = play(backflip.TASK, flip)
+    assert float(m.airborne_rotation) >= rotation.AIRBORNE_TURN and ok
+    assert episode_return(backflip.TASK, flip) > backflip.THRESHOLD
 
 
 def test_flips_read_the_floor_contacts_of_feet_and_calves():
