@@ -37,10 +37,10 @@ ACTION_SCALE = 0.8
 # Rotation with a foot or calf down pays a quarter (the shared default is a half). A back
 # walkover (the full turn, under AIRBORNE_TURN of it in flight: no flip, no landing term)
 # then earns at most pi + pi/4 ~ 3.9, below R_bar. At a half it earned up to pi + pi/2 ~ 4.7,
-# above R_bar, and three of four H100/H200 runs (128 envs, 5 min) drifted to it once the
-# penalty made sampled landings costly: their turns kept 2 pi while the part in flight
-# fell from ~4 rad to 1.3-2.9, success to 0, and mu still advanced on the walkover's
-# ~4.4 (benchmarks/results/skills.json, backflip `previous`).
+# above R_bar. Two of four 5-min GPU runs (128 envs) drifted to such turns once the
+# penalty made sampled landings costly: the full turn kept, the part in flight fell from
+# ~4 rad to 2.9 (H100: mu stuck at 0.9 at a return of ~4.3) or to 1.2 (H200: mu advanced
+# to 1 on it), success to 0 (benchmarks/results/skills.json, backflip `previous`).
 GROUND_SHARE = 0.25
 
 TASK = make_rotation_task(
