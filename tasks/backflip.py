@@ -40,7 +40,10 @@ ACTION_SCALE = 0.8
 # above R_bar. Two of four 5-min GPU runs (128 envs) drifted to such turns once the
 # penalty made sampled landings costly: the full turn kept, the part in flight fell from
 # ~4 rad to 2.9 (H100: mu stuck at 0.9 at a return of ~4.3) or to 1.2 (H200: mu advanced
-# to 1 on it), success to 0 (benchmarks/results/skills.json, backflip `previous`).
+# to 1 on it), success to 0 (benchmarks/results/skills.json, backflip `previous`). At a
+# quarter, CPU seeds 0 and 2 (128 envs) still turned and reached mu = 1, later (first 3 rad
+# at iterations 231 and 770 against 148 and 221), and their best checkpoints landed 100 %
+# and 94.8 % of 500 at mu = 1 (benchmarks/results/ground_share_cpu.json).
 GROUND_SHARE = 0.25
 
 TASK = make_rotation_task(
