@@ -43,7 +43,8 @@ ACTION_SCALE = 0.8
 # to 1 on it), success to 0 (benchmarks/results/skills.json, backflip `previous`). At a
 # quarter, CPU seeds 0 and 2 (128 envs) still turned and reached mu = 1, later (first 3 rad
 # at iterations 231 and 770 against 148 and 221), and their best checkpoints landed 100 %
-# and 94.8 % of 500 at mu = 1 (benchmarks/results/ground_share_cpu.json).
+# and 94.8 % of 500 at mu = 1 (benchmarks/results/ground_share_cpu.json); on an H100 (128
+# envs, seed 0) mu = 1 came at 2.96 min and 100 % of 1000 landed (skills.json).
 GROUND_SHARE = 0.25
 
 TASK = make_rotation_task(
