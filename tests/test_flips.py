@@ -323,7 +323,7 @@ def episode_return(task, states) -> float:
     return float(jnp.sum(rewards))
 
 
-def walkover(airborne_steps: int, steps: int = 50, hold: int = 150):
+def backward_turn(airborne_steps: int, steps: int = 50, hold: int = 150):
     """A full backward turn over `steps`, the rear feet down for all but the last
     `airborne_steps` of it, then `hold` steps on the feet, level."""
     rate = -2 * math.pi / (steps * DT)
@@ -344,12 +344,12 @@ def test_only_a_flip_passes_the_backflip_r_bar():
     """A back walkover with just under half its turn in flight (24 of 50 steps: 3.02 rad)
     is no flip, and its return stays below R_bar (at a ground share of 1/2 it earned 4.65,
     above it); the same turn with 26 steps in flight is a flip and passes."""
-    below = walkover(airborne_steps=24)
+    below = backward_turn(airborne_steps=24)
     m, ok = play(backflip.TASK, below)
     assert float(m.airborne_rotation) < rotation.AIRBORNE_TURN and not ok
     assert episode_return(backflip.TASK, below) == pytest.approx(3.02 + 0.25 * 3.27, abs=0.02)
     assert episode_return(backflip.TASK, below) < backflip.THRESHOLD
-    flip = walkover(airborne_steps=26)
+    flip = backward_turn(airborne_steps=26)
     m, ok = play(backflip.TASK, flip)
     assert float(m.airborne_rotation) >= rotation.AIRBORNE_TURN and ok
     assert episode_return(backflip.TASK, flip) > backflip.THRESHOLD
