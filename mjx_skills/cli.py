@@ -1,6 +1,6 @@
 """`mjx-skills`: the command line.
 
-    mjx-skills train TASK [--preset cpu|gpu|tiny] [--num-envs N] [--steps N]
+    mjx-skills train TASK [--preset cpu|gpu|flip|tiny] [--num-envs N] [--steps N]
                     [--task-option NAME=VALUE] ...
     mjx-skills train --resume RUN_DIR [--steps N]
     mjx-skills eval RUN_DIR [--mu 1.0] [--episodes 1000] [--best] [--stochastic]
@@ -69,15 +69,17 @@ def _finite_float(text: str) -> float:
     return value
 
 
+# config.PRESETS' names, spelled out so that parsing imports no JAX (test_cli checks they match)
+PRESET_NAMES = ("cpu", "flip", "gpu", "tiny")
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="mjx-skills", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
 
     t = sub.add_parser("train", help="train a task (or continue a run with --resume)")
     t.add_argument("task", nargs="?", help="task name (see `mjx-skills tasks`)")
-    t.add_argument(
-        "--preset", choices=("cpu", "gpu", "tiny"), help="defaults: cpu or gpu by device"
-    )
+    t.add_argument("--preset", choices=PRESET_NAMES, help="defaults: cpu or gpu by device")
     t.add_argument("--num-envs", type=_positive_int, dest="num_envs")
     t.add_argument("--steps", type=_positive_int, help="total env steps")
     t.add_argument("--obs", choices=("full", "reduced"))
@@ -163,7 +165,7 @@ def build_parser() -> argparse.ArgumentParser:
     w.add_argument("--seeds", type=_count(1000), default=1)
     w.add_argument("--steps", type=_positive_int, help="total env steps of each run")
     w.add_argument("--num-envs", type=_positive_int, dest="num_envs")
-    w.add_argument("--preset", choices=("cpu", "gpu", "tiny"))
+    w.add_argument("--preset", choices=PRESET_NAMES)
     w.add_argument("--sweep-dir", type=pathlib.Path, dest="sweep_dir")
     w.add_argument("--quiet", action="store_true")
 

@@ -226,6 +226,26 @@ def test_action_scale_flag_reaches_the_config(flag, scale):
     assert _train_config(args).env.action_scale == scale  # None: the task's, set by Run.build
 
 
+def test_flip_preset_reaches_the_config():
+    """`--preset flip`: the backflip's GPU recipe (few envs, many iterations), flags on top."""
+    from mjx_skills.cli import _train_config, build_parser
+
+    args = build_parser().parse_args(["train", "backflip", "--preset", "flip", "--seed", "2"])
+    config = _train_config(args)
+    assert (config.ppo.num_envs, config.ppo.unroll_length, config.ppo.learning_rate) == (
+        128,
+        32,
+        1e-3,
+    )
+    assert config.curriculum_step == 0.3 and config.seed == 2 and config.task == "backflip"
+
+
+def test_preset_names_match_the_presets():
+    from mjx_skills.cli import PRESET_NAMES
+
+    assert set(PRESET_NAMES) == set(PRESETS)
+
+
 def test_task_options_reach_the_saved_config(in_tmp):
     from mjx_skills.config import PRESETS, TrainConfig, override
 
