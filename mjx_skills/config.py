@@ -118,21 +118,6 @@ PRESETS: dict[str, TrainConfig] = {
         checkpoint_every=50,
         ppo=PPOConfig(num_envs=8192, unroll_length=20, num_minibatches=32, num_epochs=4),
     ),
-    # One GPU, flips: many short iterations over few envs. The CPU runs (128 envs) found
-    # and landed the backflip in ~1100-1600 iterations, and at 128 envs an H100 runs ~9
-    # iterations/s (at 8192, ~5): so the backflip met its target, mu = 1 at 3.0 min and 100 %
-    # of 1000 landed (benchmarks/results/skills.json). The step 0.3 takes the penalty ramp
-    # in four advances.
-    "flip": TrainConfig(
-        total_steps=20_000_000,
-        eval_every=50,
-        eval_envs=128,
-        checkpoint_every=50,
-        curriculum_step=0.3,
-        ppo=PPOConfig(
-            num_envs=128, unroll_length=32, num_minibatches=4, num_epochs=4, learning_rate=1e-3
-        ),
-    ),
     # A few seconds of training for smoke tests.
     "tiny": TrainConfig(
         total_steps=2_048,
@@ -142,6 +127,22 @@ PRESETS: dict[str, TrainConfig] = {
         ppo=PPOConfig(num_envs=16, unroll_length=16, num_minibatches=2, num_epochs=2),
     ),
 }
+
+
+# One GPU, flips: the CPU preset's PPO shape (unroll 32, 4 minibatches x 4 epochs) at 128
+# envs, run on a GPU: many short iterations. The CPU runs (128 envs) found and landed the
+# backflip in ~1100-1600 iterations, and at 128 envs an H100 runs ~9 iterations/s (at
+# 8192, ~5): so the backflip met its target, mu = 1 at 3.0 min and 100 % of 1000 landed
+# (benchmarks/results/skills.json). The step 0.3 takes the penalty ramp in four advances.
+PRESETS["flip"] = dataclasses.replace(
+    PRESETS["cpu"],
+    total_steps=20_000_000,
+    eval_every=50,
+    eval_envs=128,
+    checkpoint_every=50,
+    curriculum_step=0.3,
+    ppo=dataclasses.replace(PRESETS["cpu"].ppo, num_envs=128, learning_rate=1e-3),
+)
 
 
 def with_task_defaults(config: TrainConfig) -> TrainConfig:

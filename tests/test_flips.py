@@ -298,12 +298,14 @@ def test_a_tumble_over_the_legs_is_no_flip():
 
 
 @pytest.mark.parametrize(
-    "task, share",
-    [(backflip.TASK, backflip.GROUND_SHARE), (barrel_roll.TASK, rotation.GROUND_SHARE)],
+    "task, axis, direction, share",
+    [
+        (backflip.TASK, 1, -1.0, backflip.GROUND_SHARE),
+        (barrel_roll.TASK, 0, 1.0, rotation.GROUND_SHARE),
+    ],
 )
-def test_rotation_on_the_ground_pays_the_task_share(task, share):
-    axis = 1 if task is backflip.TASK else 0
-    spin = _w(axis, -8.0 if task is backflip.TASK else 8.0)
+def test_rotation_on_the_ground_pays_the_task_share(task, axis, direction, share):
+    spin = _w(axis, direction * 8.0)
     _, air = terms(task, robot(ang_vel=spin))
     _, ground = terms(task, robot(ang_vel=spin, contacts=FEET_DOWN[2:]))
     assert air["rotation_rate"] == pytest.approx(8.0 * DT)
