@@ -9,6 +9,7 @@
     mjx-skills plot RUN_OR_SWEEP_DIR... --out FILE.png [--x env_steps|wall_s]
                     [--y curriculum|return|success|METRIC] [--log-y]
     mjx-skills render RUN_DIR --out FILE.mp4|.gif [--mu 1.0] [--episodes N] [--sheet FILE.png]
+        [--stochastic] [--seed S]
 
 Bad input gets one line on stderr and exit code 2, never a traceback.
 """
@@ -59,6 +60,14 @@ def _nonneg_int(text: str) -> int:
     return value
 
 
+def _seed(text: str) -> int:
+    """A seed JAX's PRNGKey takes on every platform (a larger one overflows it)."""
+    value = _nonneg_int(text)
+    if value >= 2**31:
+        raise argparse.ArgumentTypeError(f"seed must be below 2^31, got {text!r}")
+    return value
+
+
 def _finite_float(text: str) -> float:
     try:
         value = float(text)
@@ -84,7 +93,7 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--steps", type=_positive_int, help="total env steps")
     t.add_argument("--obs", choices=("full", "reduced"))
     t.add_argument("--net", help="small (128x128), large (256x256) or sizes like 512,256")
-    t.add_argument("--seed", type=_nonneg_int)
+    t.add_argument("--seed", type=_seed)
     t.add_argument("--run-dir", type=pathlib.Path, dest="run_dir")
     t.add_argument("--resume", type=pathlib.Path, metavar="RUN_DIR", help="continue this run")
     t.add_argument("--impl", choices=("jax", "warp"), help="MJX implementation")
@@ -149,7 +158,7 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("run_dir", type=pathlib.Path)
     e.add_argument("--mu", type=_finite_float, default=1.0)
     e.add_argument("--episodes", type=_count(2**16), default=1000)
-    e.add_argument("--seed", type=_nonneg_int, default=0)
+    e.add_argument("--seed", type=_seed, default=0)
     e.add_argument("--best", action="store_true", help="the best checkpoint, not the newest")
     e.add_argument(
         "--stochastic", action="store_true", help="sample actions, as training does (not the mode)"
@@ -190,6 +199,10 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--every", type=_count(10_000), default=4, help="render every N-th step")
     r.add_argument("--size", type=_size, default=(320, 240), help="WxH, e.g. 320x240")
     r.add_argument("--best", action="store_true", help="the best checkpoint, not the newest")
+    r.add_argument("--seed", type=_seed, default=0, help="the episodes' starts and samples")
+    r.add_argument(
+        "--stochastic", action="store_true", help="sample actions, as training does (not the mode)"
+    )
     return parser
 
 
@@ -430,12 +443,15 @@ def cmd_render(args) -> int:
             size=args.size,
             sheet=args.sheet,
             best=args.best,
+            seed=args.seed,
+            stochastic=args.stochastic,
         )
     except ValueError as e:
         raise UsageError(str(e)) from None
     wrote = " and ".join(str(p) for p in (args.out, args.sheet) if p is not None)
     print(
-        f"wrote {wrote}: {'best ' * args.best}checkpoint {result['checkpoint']}, "
+        f"wrote {wrote}: {'best ' * args.best}checkpoint {result['checkpoint']}"
+        f"{' (sampled actions)' * args.stochastic}, "
         f"{result['frames']} frames at {result['fps']:g} fps, "
         f"success {sum(result['success'])}/{len(result['success'])}"
     )

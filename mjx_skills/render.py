@@ -24,17 +24,27 @@ from mjx_skills.train import Run
 VIDEO_SUFFIXES = (".mp4", ".gif")
 
 
-def rollout(run: Run, state: ppo.TrainState, mu: float, episodes: int = 1, seed: int = 0):
-    """One episode in each of `episodes` envs at `mu`, deterministic policy.
+def rollout(
+    run: Run,
+    state: ppo.TrainState,
+    mu: float,
+    episodes: int = 1,
+    seed: int = 0,
+    stochastic: bool = False,
+):
+    """One episode in each of `episodes` envs at `mu`: the policy's mode, or (`stochastic`)
+    actions sampled as training samples them, which can behave quite differently (a
+    running jump's mode that never jumps, its samples that clear; skills.json).
 
     Returns qpos [T+1, episodes, nq] over a whole episode length and the step outputs
     [T, episodes]; an env's episode ends at its first `done`.
     """
     mu = jnp.full((episodes,), mu, jnp.float32)
-    keys = jax.random.split(jax.random.PRNGKey(seed), episodes)
-    env_state = run.env.reset_batch(keys, mu)
-    qpos, outs = _episode_scan(run.env, run.networks)(
-        state.normalizer, state.params.policy, env_state, mu
+    key = jax.random.PRNGKey(seed)
+    env_state = run.env.reset_batch(jax.random.split(key, episodes), mu)
+    action_key = jax.random.fold_in(key, 1)  # the starts stay those of earlier renders
+    qpos, outs = _episode_scan(run.env, run.networks, stochastic)(
+        state.normalizer, state.params.policy, env_state, mu, action_key
     )
     qpos = np.concatenate([np.asarray(env_state.physics.qpos)[None], np.asarray(qpos)])
     return qpos, jax.device_get(outs)
@@ -43,29 +53,30 @@ def rollout(run: Run, state: ppo.TrainState, mu: float, episodes: int = 1, seed:
 _SCANS: dict = {}
 
 
-def _episode_scan(env, networks):
-    """Jitted deterministic rollout over one episode length; parameters are arguments, so
-    one compile serves every checkpoint of runs of the same shape (`Run.build` hands out
-    the same env and networks objects for those)."""
-    key = (id(env), id(networks))
+def _episode_scan(env, networks, stochastic: bool):
+    """Jitted rollout over one episode length; parameters are arguments, so one compile
+    serves every checkpoint of runs of the same shape (`Run.build` hands out the same env
+    and networks objects for those)."""
+    key = (id(env), id(networks), stochastic)
     if key not in _SCANS:
-        _SCANS[key] = (env, networks, _make_episode_scan(env, networks))  # keeps ids alive
-    return _SCANS[key][2]
+        _SCANS[key] = (env, networks, _make_episode_scan(env, networks, stochastic))
+    return _SCANS[key][2]  # the entry keeps env and networks alive, so their ids stay theirs
 
 
-def _make_episode_scan(env, networks):
+def _make_episode_scan(env, networks, stochastic: bool):
     make_policy = ppo_networks.make_inference_fn(networks)
 
     @jax.jit
-    def go(normalizer, policy_params, env_state, mu):
-        policy = make_policy((normalizer, policy_params), deterministic=True)
+    def go(normalizer, policy_params, env_state, mu, key):
+        policy = make_policy((normalizer, policy_params), deterministic=not stochastic)
 
-        def one(s, _):
-            action, _ = policy(s.obs, jax.random.PRNGKey(0))
+        def one(s, k):
+            action, _ = policy(s.obs, k)
             s, out = env.step_batch(s, action, mu)
             return s, (s.physics.qpos, out)
 
-        _, (qpos, outs) = jax.lax.scan(one, env_state, None, length=env.task.episode_length)
+        keys = jax.random.split(key, env.task.episode_length)
+        _, (qpos, outs) = jax.lax.scan(one, env_state, keys)
         return qpos, outs
 
     return go
@@ -153,16 +164,18 @@ def render_run(
     size: tuple[int, int] = (320, 240),
     sheet: pathlib.Path | None = None,
     best: bool = False,
+    seed: int = 0,
+    stochastic: bool = False,
 ) -> dict:
     """Render `episodes` episodes of a run's policy (newest checkpoint, or `best`) at `mu`
-    to a video and/or a sheet."""
+    to a video and/or a sheet: its mode, or (`stochastic`) sampled actions."""
     if not 0.0 <= mu <= 1.0:
         raise ValueError(f"mu must be in [0, 1], got {mu}")
     for p, ok in ((out, VIDEO_SUFFIXES), (sheet, (".png",))):
         if p is not None and pathlib.Path(p).suffix not in ok:
             raise ValueError(f"{p}: expected a {' or '.join(ok)} file")
     run, state, step = load_run(run_dir, best)
-    qpos, outs = rollout(run, state, mu, episodes)
+    qpos, outs = rollout(run, state, mu, episodes, seed, stochastic)
     spec = run.env.task.curriculum
     value = float(spec.value(mu))
     task = run.env.task

@@ -284,6 +284,15 @@ def _render_facts(run_dir: str, tmp: str) -> dict:
     facts["episode_qpos_lengths"] = [len(q) for q in render.episode_qpos(qpos, done)]
     facts["expected"] = sum(math.ceil(n / 10) for n in lengths)
 
+    # sampled actions: the same starts as the mode's, other motions; the same seed repeats
+    sampled, _ = render.rollout(run, state, 1.0, 2, stochastic=True)
+    again, _ = render.rollout(run, state, 1.0, 2, stochastic=True)
+    other, _ = render.rollout(run, state, 1.0, 2, seed=1, stochastic=True)
+    facts["sampled_starts_match_mode"] = bool(np.array_equal(sampled[0], qpos[0]))
+    facts["sampled_moves_apart_m"] = float(np.abs(sampled[1:] - qpos[1:]).max())
+    facts["sampled_repeats"] = bool(np.array_equal(sampled, again))
+    facts["other_seed_apart_m"] = float(np.abs(other - sampled).max())
+
     kw = {"mu": 1.0, "episodes": 2, "every": 10, "size": (64, 48)}
     gif = render.render_run(run_dir, out=tmp / "x.gif", sheet=tmp / "s.png", **kw)
     facts["gif"] = gif
@@ -347,6 +356,14 @@ def test_render_frame_count(render_facts):
     assert f["gif"]["fps"] == pytest.approx(10.0)  # every 10th 100 Hz control step
     assert len(f["gif"]["success"]) == 2
     assert all(isinstance(s, bool) for s in f["gif"]["success"])
+
+
+def test_render_samples_actions_on_request(render_facts):
+    f = render_facts
+    assert f["sampled_starts_match_mode"]
+    assert f["sampled_moves_apart_m"] > 1e-3  # noise of std ~0.7 moves the joints
+    assert f["sampled_repeats"]
+    assert f["other_seed_apart_m"] > 1e-3
 
 
 def test_render_gif_and_sheet(render_facts):

@@ -736,8 +736,9 @@ RENDER = Grammar(
         "--camera": _pick(["track"], ["nope"]),
         "--every": _pick(["4", "50", HUGE], ["0"] + BAD_INT),
         "--size": _pick(["320x240", "16x16"], ["15x15", "4097x16", "abc", "10x", "-16x16"]),
+        "--seed": _pick(["0", "7"], ["2147483648", HUGE] + BAD_INT),
     },
-    flags=_mostly([], [["--bogus"], ["--best"]]),
+    flags=_mostly([], [["--bogus"], ["--best"], ["--stochastic"]]),
 )
 
 

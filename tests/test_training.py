@@ -462,7 +462,12 @@ def test_one_batched_evaluation_equals_one_per_mu(run_a):
 
 
 @pytest.mark.parametrize(
-    "args, words", [(["--mu", "2"], "mu must be in"), (["--episodes", "0"], "--episodes")]
+    "args, words",
+    [
+        (["--mu", "2"], "mu must be in"),
+        (["--episodes", "0"], "--episodes"),
+        (["--seed", str(2**63)], "seed must be below"),  # PRNGKey overflowed: a traceback
+    ],
 )
 def test_eval_bad_input(run_a, capsys, args, words):
     from mjx_skills.cli import main
