@@ -1,9 +1,9 @@
 #!/usr/bin/env bash
-# Train and evaluate skills on the GPU machine (benchmarks/skills.py) and copy skills.json,
-# the curriculum PNGs and each run dir (tgz, for render/eval here) to $OUT/JOB/ (JOB:
-# below; `skills` unless named). With `fig7`
-# first, run the Fig. 7 study instead (benchmarks/fig7.py; its sweep comes back without
-# checkpoints).
+# Train and evaluate skills on the GPU machine (benchmarks/skills.py) and bring back each
+# job as $OUT/JOB.tgz (JOB: below; `skills` unless named): its skills.json, curriculum
+# PNGs, log and run dirs, for render/eval here (`tar xzf JOB.tgz` gives results/, log and
+# runs/). With `fig7` first, run the Fig. 7 study instead (benchmarks/fig7.py; its sweep
+# comes back without checkpoints).
 #
 # One call:   bash benchmarks/gpu_skills.sh TASK[=MINUTES]... [skills.py flags]
 #             bash benchmarks/gpu_skills.sh fig7 [fig7.py flags]
@@ -12,7 +12,7 @@
 #   bash benchmarks/gpu_skills.sh --wait SECONDS    # follow the logs; collect once all done
 # Several detached jobs share the GPU when each has a name (SKILLS_JOB, default `skills`):
 #   SKILLS_JOB=lr1e-3 bash benchmarks/gpu_skills.sh --start backflip --set ppo.learning_rate=1e-3
-# Each job's log, runs and results live under /tmp/jobs/NAME/ and come back as $OUT/NAME/.
+# Each job's log, runs and results live under /tmp/jobs/NAME/ and come back as $OUT/NAME.tgz.
 # GPU memory then grows on demand (no preallocation) so the jobs fit side by side; their
 # times are each other's contention, an upper bound on a run alone.
 # Needs the wheels in .wheels/ (bash ../shared/bench/gpu_wheels.sh .wheels) and runs from
@@ -49,22 +49,25 @@ train() {  # run from outside the repo: the checkout's mjx_skills/ would shadow 
   fi
 }
 
-collect() {  # every job's results, log and runs, as $OUT/JOB/
+collect() {  # each job as one file, $OUT/JOB.tgz (a call brings back 8 files: 8 jobs), with
+  # its results, log and runs: of a run the newest rolling checkpoint and best/ (for
+  # render/eval here), of a study its metrics (a file comes back only under 16 MiB)
   for j in "$jobs"/*/; do
-    out=$OUT/$(basename "$j")
-    mkdir -p "$out"
-    cp "$j"results/* "$j"log "$out/" 2>/dev/null || true
+    [ -d "$j" ] || continue
+    skip=()
     for d in "$j"runs/*/; do
       [ -d "$d" ] || continue
       t=$(basename "$d")
-      if [ -f "$d/sweep.json" ]; then  # a study: its metrics, not its checkpoints
-        tar czf "$out/sweep_$t.tgz" -C "$j"runs --exclude=checkpoints --exclude=best "$t"
+      if [ -f "$d/sweep.json" ]; then
+        skip+=(--exclude="runs/$t/*/checkpoints" --exclude="runs/$t/*/best")
         continue
       fi
-      # the newest rolling checkpoint and best/ (a file comes back only under 16 MiB)
-      older=$(ls "$d/checkpoints" 2>/dev/null | grep -E '^[0-9]+$' | sort -n | head -n -1 || true)
-      tar czf "$out/run_$t.tgz" -C "$j"runs $(printf -- "--exclude=$t/checkpoints/%s " $older) "$t"
+      for c in $(ls "$d/checkpoints" 2>/dev/null | grep -E '^[0-9]+$' | sort -n | head -n -1); do
+        skip+=(--exclude="runs/$t/checkpoints/$c")
+      done
     done
+    parts=$(cd "$j" && ls -d results log runs 2>/dev/null || true)
+    tar czf "$OUT/$(basename "$j").tgz" -C "$j" ${skip[@]+"${skip[@]}"} $parts
   done
 }
 
