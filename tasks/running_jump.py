@@ -81,7 +81,10 @@ WEIGHTS = {
 # survivors, and advanced at those true means until the policy collapsed at 0.32 m. Since
 # the rule pools num_envs episodes (curricula/threshold.py), 6.0 is the mean over all
 # episodes, falls included: by the numbers above, ~75 % success at each height (an
-# extrapolation). Untested on a GPU; 5.5 (~50 %) is the next value to try beside it.
+# extrapolation), untested on a GPU. Pooled at 5.5 (H200, 15 min, commit fe1c145) the
+# obstacle reached 0.274 m at 12.6 min with 50-64 % of the episodes succeeding, then the
+# policy collapsed to standing still as at 0.32 m before: the pooled rule did not prevent
+# it, so the collapse is not (only) the curriculum outrunning the policy (skills.json).
 THRESHOLD = 6.0
 STEP = 0.02
 
