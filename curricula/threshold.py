@@ -16,6 +16,11 @@ running_jump). Only episodes begun at the current mu count (`ppo.counted_episode
 after an advance a window fills once the envs have restarted and finished an episode.
 Each task declares its window (`CurriculumSpec.window`, in units of num_envs); the flips
 decide per iteration (tasks/rotation.py says why).
+
+Optionally (`retreat_below`, the paper has none) a window whose mean falls below a lower
+threshold steps mu back down by a step, as legged_gym's terrain levels demote robots that
+fail: a policy that collapses at a height it cannot hold (two 15-min H200 running jumps
+gave up running at 0.27 and 0.32 m and never recovered) meets lower obstacles again.
 """
 
 from __future__ import annotations
@@ -57,9 +62,11 @@ def advance(
     return_sum: jax.Array,
     episodes: jax.Array,
     min_episodes: float | jax.Array = 1.0,
+    retreat_below: float | None = None,
 ) -> CurriculumState:
     """Add this iteration's finished episodes to the window; once it holds `min_episodes`,
-    apply the threshold rule to its mean return and start a new window.
+    apply the threshold rule to its mean return and start a new window: above R_bar mu
+    grows by a step; below `retreat_below` (if given) it shrinks by one.
 
     `return_sum` and `episodes` are totals over all devices (psum them first), so every
     device takes the same decision. `min_episodes` <= 1 decides on every iteration that
@@ -72,6 +79,9 @@ def advance(
     decide = (episodes > 0) & (count >= min_episodes)
     passed = decide & (mean_return > state.threshold) & jnp.any(state.mu < 1.0)
     mu = jnp.where(passed, jnp.minimum(1.0, state.mu + state.step), state.mu)
+    if retreat_below is not None:  # static: the paper's rule compiles without it
+        failed = decide & (mean_return < retreat_below) & jnp.any(state.mu > 0.0)
+        mu = jnp.where(failed, jnp.maximum(0.0, state.mu - state.step), mu)
     return state.replace(
         mu=mu,
         advances=state.advances + passed.astype(jnp.int32),

@@ -137,6 +137,13 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="W",
         help="episodes pooled per decision, per env (0: each iteration's; default: the task's)",
     )
+    t.add_argument(
+        "--curriculum-retreat",
+        type=_finite_float,
+        dest="curriculum_retreat",
+        metavar="R",
+        help="a window's mean return below R steps mu back down (default: never)",
+    )
     t.add_argument("--devices", type=_positive_int, help="use the first N local devices")
     t.add_argument(
         "--task-option",
@@ -284,6 +291,7 @@ def _train_config(args):
         "curriculum_threshold": args.curriculum_threshold,
         "curriculum_step": args.curriculum_step,
         "curriculum_window": args.curriculum_window,
+        "curriculum_retreat": args.curriculum_retreat,
         "max_minutes": args.max_minutes,
     }
     if args.resume is not None:

@@ -41,6 +41,9 @@ class TrainConfig:
     # (1: about one per env; 0: each iteration's; None: the task's; see
     # curricula/threshold.py for why one iteration's episodes can mislead)
     curriculum_window: float | None = None
+    # a window's mean return below this steps mu back down (None: mu never goes down; the
+    # paper's rule); below R_bar, or mu would climb and fall on the same returns
+    curriculum_retreat: float | None = None
     ppo: PPOConfig = PPOConfig()
     env: EnvConfig = EnvConfig()
 
@@ -85,7 +88,14 @@ class TrainConfig:
             raise ValueError(f"seed must be in [0, 2^31), got {self.seed}")
         from mjx_skills.tasks import get_task
 
-        get_task(self.task, dict(self.task_options))  # unknown task or option, bad value
+        task = get_task(self.task, dict(self.task_options))  # unknown task or option, bad value
+        retreat = self.curriculum_retreat
+        if retreat is not None:
+            r_bar = task.curriculum.threshold if r_bar is None else r_bar
+            if not (math.isfinite(retreat) and retreat < r_bar):
+                raise ValueError(
+                    f"curriculum retreat must be finite and below R_bar ({r_bar:g}), got {retreat}"
+                )
         self.ppo.validate(num_devices)
         self.env.validate()
 

@@ -338,10 +338,17 @@ def sgd(loss_fn, optimizer, params, opt_state, normalizer, data, key, cfg: PPOCo
 
 
 def make_iteration(
-    env: Env, networks, optimizer, cfg: PPOConfig, mesh: Mesh, curriculum_min_episodes: float = 1.0
+    env: Env,
+    networks,
+    optimizer,
+    cfg: PPOConfig,
+    mesh: Mesh,
+    curriculum_min_episodes: float = 1.0,
+    curriculum_retreat: float | None = None,
 ):
     """Build the jitted, data-parallel PPO iteration: `TrainState -> (TrainState, metrics)`.
-    Each curriculum decision pools `curriculum_min_episodes` finished episodes (all devices)."""
+    Each curriculum decision pools `curriculum_min_episodes` finished episodes (all devices)
+    and, below `curriculum_retreat` (None: never), steps mu down."""
     make_policy = ppo_networks.make_inference_fn(networks)
     loss_fn = functools.partial(
         ppo_losses.compute_ppo_loss,
@@ -374,7 +381,11 @@ def make_iteration(
         counted = counted_episodes(outs, mu)
         totals = jax.lax.psum(episode_totals(outs, counted), AXIS)
         curriculum = threshold.advance(
-            ts.curriculum, totals["return_sum"], totals["episodes"], curriculum_min_episodes
+            ts.curriculum,
+            totals["return_sum"],
+            totals["episodes"],
+            curriculum_min_episodes,
+            curriculum_retreat,
         )
 
         # 4. SGD epochs on the batch-major data.

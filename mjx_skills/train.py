@@ -60,6 +60,7 @@ class Run:
             config.env,
             config.eval_envs,
             config.curriculum_min_episodes(),
+            config.curriculum_retreat,
             devices,
         )
         return cls(config, *parts)
@@ -122,6 +123,7 @@ def _build(
     env_cfg,
     eval_envs: int,
     curriculum_min_episodes: float,
+    curriculum_retreat: float | None,
     devices: tuple,
 ):
     """Env, networks and compiled functions, shared by runs of the same shape (a resumed
@@ -130,7 +132,9 @@ def _build(
     networks = ppo.make_networks(env, ppo_cfg)
     optimizer = ppo.make_optimizer(ppo_cfg)
     mesh = ppo.make_mesh(list(devices))
-    iteration = ppo.make_iteration(env, networks, optimizer, ppo_cfg, mesh, curriculum_min_episodes)
+    iteration = ppo.make_iteration(
+        env, networks, optimizer, ppo_cfg, mesh, curriculum_min_episodes, curriculum_retreat
+    )
     evaluate = ppo.make_evaluator(env, networks, eval_envs)
     return env, networks, optimizer, mesh, iteration, evaluate
 

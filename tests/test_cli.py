@@ -72,6 +72,11 @@ def tiny_run_dir(path, **fields):
         (["locomotion", "--curriculum-threshold", "inf"], "--curriculum-threshold"),
         (["locomotion", "--curriculum-window", "-1"], "curriculum window must be in [0, 100]"),
         (["locomotion", "--curriculum-window", "nan"], "--curriculum-window"),
+        (
+            ["running_jump", "--curriculum-retreat", "6"],
+            "retreat must be finite and below R_bar (6)",
+        ),
+        (["locomotion", "--curriculum-retreat", "nan"], "--curriculum-retreat"),
         (["locomotion", "--filter-cutoff", "8"], "filter cutoff"),
         (["locomotion", "--action-scale", "0"], "action scale must be in (0, 3] rad"),
         (["backflip", "--action-scale", "3.5"], "action scale must be in (0, 3] rad"),

@@ -19,11 +19,15 @@ def advance(request):
     return threshold.advance if request.param == "eager" else JIT_ADVANCE
 
 
-def _call(advance, state, mean_return, episodes, min_episodes=1.0):
+def _call(advance, state, mean_return, episodes, min_episodes=1.0, retreat_below=None):
     """Advance on `episodes` episodes whose returns average `mean_return` (float32 exact)."""
     episodes = f32(episodes)
     return advance(
-        state, jnp.asarray(f32(mean_return) * episodes), jnp.asarray(episodes), min_episodes
+        state,
+        jnp.asarray(f32(mean_return) * episodes),
+        jnp.asarray(episodes),
+        min_episodes,
+        retreat_below,
     )
 
 
@@ -178,3 +182,50 @@ def test_window_waits_through_iterations_without_episodes(advance):
     assert float(s.last_episodes) == 3 and float(s.last_mean_return) == pytest.approx(4.0)
     s = _call(advance, s, 4.0, 3, min_episodes=6)
     assert int(s.advances) == 1
+
+
+RETREAT = 1.0
+
+
+@pytest.mark.parametrize("episodes", [1, 7])
+def test_below_the_retreat_steps_back_by_exactly_step(advance, episodes):
+    s = threshold.init(THRESHOLD, STEP, mu=0.3)
+    just_below = np.nextafter(f32(RETREAT), f32(-np.inf))
+    s2 = _call(advance, s, just_below, episodes, retreat_below=RETREAT)
+    assert float(s2.mu) == f32(0.3) - f32(STEP)
+    assert int(s2.advances) == 0  # counts advances only
+    assert float(s2.last_episodes) == 0.0
+
+
+@pytest.mark.parametrize("mean_return", [RETREAT, 2.0, THRESHOLD])
+def test_between_retreat_and_threshold_mu_stays(advance, mean_return):
+    s = threshold.init(THRESHOLD, STEP, mu=0.3)
+    s2 = _call(advance, s, mean_return, 4, retreat_below=RETREAT)
+    assert float(s2.mu) == f32(0.3)
+
+
+def test_without_a_retreat_mu_never_goes_down(advance):
+    s = _call(advance, threshold.init(THRESHOLD, STEP, mu=0.3), -50.0, 4)
+    assert float(s.mu) == f32(0.3)
+
+
+def test_retreat_waits_for_a_full_window_and_stops_at_zero(advance):
+    s = threshold.init(THRESHOLD, STEP, mu=0.06)
+    s = _call(advance, s, -3.0, 4, min_episodes=8, retreat_below=RETREAT)  # half a window
+    assert float(s.mu) == f32(0.06)
+    s = _call(advance, s, -3.0, 4, min_episodes=8, retreat_below=RETREAT)
+    assert float(s.mu) == pytest.approx(0.06 - STEP)
+    for _ in range(3):
+        s = _call(advance, s, -3.0, 8, min_episodes=8, retreat_below=RETREAT)
+    assert float(s.mu) == 0.0
+    # a policy that recovers climbs again from there
+    s = _call(advance, s, 5.0, 8, min_episodes=8, retreat_below=RETREAT)
+    assert float(s.mu) == pytest.approx(STEP) and int(s.advances) == 1
+
+
+def test_retreat_per_env_mu(advance):
+    s = threshold.init(THRESHOLD, STEP).replace(mu=jnp.array([0.0, 0.02, 0.5, 1.0], jnp.float32))
+    s2 = _call(advance, s, -1.0, 6, retreat_below=RETREAT)
+    np.testing.assert_array_equal(
+        np.asarray(s2.mu), np.maximum(f32(0.0), np.asarray(s.mu) - f32(STEP))
+    )

@@ -663,6 +663,8 @@ TRAIN = Grammar(
         "--mu-init": _pick(["0", "0.5", "1"], ["1.5", "-0.1"] + BAD_FLOAT),
         # valid: the default only (another window compiles another iteration)
         "--curriculum-window": _pick(["1"], ["-1", "101"] + BAD_FLOAT),
+        # invalid only: a valid retreat compiles another iteration (1e9 is above R_bar)
+        "--curriculum-retreat": st.sampled_from(["1e9", "nan", "inf", "-inf", "abc", ""]),
         "--devices": _pick(["1"], ["0", "2", HUGE] + BAD_INT),
         "--impl": _pick(["jax"], ["cuda", ""] + ([] if HAS_WARP else ["warp"])),
         "--resume": _pick(["@RUN"], ["nope", "afile", "emptydir", "@NOCKPT", "@BADCONFIG"]),

@@ -319,6 +319,33 @@ def test_curriculum_window_from_the_task_or_the_config(cfg):
     assert override(cfg, curriculum_window=0.0).curriculum_min_episodes() == 1.0
 
 
+def test_curriculum_retreat_steps_mu_down_inside_the_iteration(cfg):
+    """--curriculum-retreat reaches the jitted loop: a window of episodes whose mean is below
+    it steps mu down by a step (here every return is: the retreat is set far above them)."""
+    from mjx_skills.curricula import threshold
+
+    run = Run.build(override(cfg, curriculum_threshold=2e9, curriculum_retreat=1e9))
+    state = jax.device_get(run.initial_state())
+    n = cfg.ppo.num_envs  # the window: one episode per env (locomotion's)
+    near_end = jnp.full(n, run.env.task.episode_length - 4, jnp.int32)  # all end in iteration 1
+    state = state.replace(
+        # the episodes began at mu 0.5: only those count for a decision at 0.5
+        env_state=state.env_state.replace(steps=near_end, mu=jnp.full(n, 0.5, jnp.float32)),
+        curriculum=threshold.init(threshold=2e9, step=0.25, mu=0.5),
+    )
+    state, metrics = run.iteration(ppo.shard_state(state, run.mesh))
+    assert float(metrics["episodes"]) == n
+    assert float(state.curriculum.mu) == 0.25
+    assert int(state.curriculum.advances) == 0
+
+
+@pytest.mark.parametrize("retreat", [6.0, 9.0, float("inf")])
+def test_curriculum_retreat_must_be_below_r_bar(cfg, retreat):
+    with pytest.raises(ValueError, match="curriculum retreat must be finite and below R_bar"):
+        override(cfg, task="running_jump", curriculum_retreat=retreat).validate()
+    override(cfg, task="running_jump", curriculum_retreat=5.9).validate()  # R_bar 6.0
+
+
 def test_checkpoint_from_before_a_config_field_existed(cfg, template, run_a, tmp_path):
     """A run saved before ppo.desired_kl existed trained at a fixed rate, the field's
     default: it resumes (it read as 'another run: desired_kl None vs 0.0'), but not into a
