@@ -39,8 +39,9 @@ import mujoco
 import numpy as np
 from mujoco import mjx
 
-from mjx_skills.env import Env, EnvConfig, filter_rest_state, filter_step
-from mjx_skills.robot import GO1
+from mjx_skills.env import Env, EnvConfig, butterworth2, filter_rest_state, filter_step
+from mjx_skills.robot import GO1, LEGS
+from mjx_skills.task import CONTROL_DT
 from mjx_skills.tasks import get_task
 
 RESULTS = pathlib.Path(__file__).resolve().parent / "results"
@@ -86,16 +87,13 @@ def make_rollout(reach: float):
     feet = np.asarray(idx.feet)
     foot_r = m.geom_size[feet, 0]
     calf_bodies = np.array(
-        [
-            mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, f"{leg}_calf")
-            for leg in ("FR", "FL", "RR", "RL")
-        ]
+        [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, f"{leg}_calf") for leg in LEGS]
     )
     trunk = idx.trunk_geom
     half = m.geom_size[trunk]
     corners = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)]) * half
     home = jnp.asarray(idx.home_qpos)
-    b, a = env._b, env._a
+    b, a = butterworth2(env.config.filter_cutoff_hz, 1.0 / CONTROL_DT)  # the env's filter
 
     def one(params):
         actions = script_actions(params, GO1.joints)
