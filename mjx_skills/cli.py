@@ -107,6 +107,12 @@ def build_parser() -> argparse.ArgumentParser:
         dest="desired_kl",
         help="adapt the learning rate to this KL per minibatch (0: fixed rate)",
     )
+    t.add_argument(
+        "--entropy-cost-final",
+        type=_finite_float,
+        dest="entropy_cost_final",
+        help="entropy cost at mu = 1, linear in mu from the fixed one (default: fixed)",
+    )
     t.add_argument("--eval-every", type=_nonneg_int, dest="eval_every", help="iterations")
     t.add_argument("--checkpoint-every", type=_positive_int, dest="checkpoint_every")
     t.add_argument("--filter-cutoff", type=_finite_float, dest="filter_cutoff", help="Hz, < 7.5")
@@ -278,6 +284,7 @@ def _train_config(args):
         "ppo.num_epochs": args.epochs,
         "ppo.learning_rate": args.learning_rate,
         "ppo.desired_kl": args.desired_kl,
+        "ppo.entropy_cost_final": args.entropy_cost_final,
         "ppo.network": args.net,
         "env.obs": args.obs,
         "env.impl": args.impl,

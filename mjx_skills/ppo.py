@@ -65,6 +65,13 @@ class PPOConfig:
     # turn in 585 iterations; ~0.02 is the next to try (unmeasured).
     desired_kl: float = 0.0
     entropy_cost: float = 1e-2
+    # The entropy cost at mu = 1, linear in mu from `entropy_cost` at mu = 0 (None: fixed).
+    # The bonus keeps the exploration noise wide (std ~0.65), which finds the flip; at the
+    # full landing penalty the same noise makes sampled flips fall: a backflip's best
+    # checkpoint landed 99.6 % on its mode, 48.4 % sampled, and training, which optimises
+    # the sampled return, moved the turn onto the ground until the mode landed 7.8 %
+    # (benchmarks/results/skills.json, backflip seeds). Less bonus late lets the noise narrow.
+    entropy_cost_final: float | None = None
     discount: float = 0.99  # 1 s horizon at 100 Hz
     gae_lambda: float = 0.95
     clipping_epsilon: float = 0.2
@@ -117,6 +124,9 @@ class PPOConfig:
             )
         if not (self.entropy_cost >= 0.0 and self.max_grad_norm > 0.0 and self.reward_scaling > 0):
             raise ValueError("entropy_cost must be >= 0, max_grad_norm and reward_scaling > 0")
+        final = self.entropy_cost_final
+        if final is not None and not 0.0 <= final <= 1.0:
+            raise ValueError(f"entropy_cost_final must be in [0, 1], got {final}")
         self.hidden_layers  # noqa: B018  (raises on a bad network spec)
 
 
@@ -337,6 +347,13 @@ def sgd(loss_fn, optimizer, params, opt_state, normalizer, data, key, cfg: PPOCo
     return params, opt_state, jax.tree.map(jnp.mean, metrics)
 
 
+def entropy_cost_at(cfg: PPOConfig, mu: jax.Array) -> float | jax.Array:
+    """The entropy cost at curriculum value mu (its mean over envs, if per env)."""
+    if cfg.entropy_cost_final is None:
+        return cfg.entropy_cost
+    return cfg.entropy_cost + (cfg.entropy_cost_final - cfg.entropy_cost) * jnp.mean(mu)
+
+
 def make_iteration(
     env: Env,
     networks,
@@ -353,7 +370,6 @@ def make_iteration(
     loss_fn = functools.partial(
         ppo_losses.compute_ppo_loss,
         ppo_network=networks,
-        entropy_cost=cfg.entropy_cost,
         discounting=cfg.discount,
         reward_scaling=cfg.reward_scaling,
         gae_lambda=cfg.gae_lambda,
@@ -390,14 +406,23 @@ def make_iteration(
 
         # 4. SGD epochs on the batch-major data.
         data = jax.tree.map(lambda x: jnp.swapaxes(x, 0, 1), data)
+        entropy_cost = entropy_cost_at(cfg, ts.curriculum.mu)
         params, opt_state, losses = sgd(
-            loss_fn, optimizer, ts.params, ts.opt_state, normalizer, data, k_sgd, cfg
+            functools.partial(loss_fn, entropy_cost=entropy_cost),
+            optimizer,
+            ts.params,
+            ts.opt_state,
+            normalizer,
+            data,
+            k_sgd,
+            cfg,
         )
 
         means = {
             **{f"loss/{k}": v for k, v in losses.items()},
             **{f"reward/{k}": v.mean() for k, v in outs.terms.items()},
             "step_reward": outs.reward.mean(),
+            "loss/entropy_cost": jnp.asarray(entropy_cost, jnp.float32),
         }
         maxima = jax.lax.pmax(episode_maxima(outs, counted), AXIS)
         # the batch's worst step: an outlier (jittering physics) shows here, not in means

@@ -77,6 +77,8 @@ def tiny_run_dir(path, **fields):
             "retreat must be finite and below R_bar (6)",
         ),
         (["locomotion", "--curriculum-retreat", "nan"], "--curriculum-retreat"),
+        (["backflip", "--entropy-cost-final", "-1"], "entropy_cost_final must be in [0, 1]"),
+        (["backflip", "--entropy-cost-final", "nan"], "--entropy-cost-final"),
         (["locomotion", "--filter-cutoff", "8"], "filter cutoff"),
         (["locomotion", "--action-scale", "0"], "action scale must be in (0, 3] rad"),
         (["backflip", "--action-scale", "3.5"], "action scale must be in (0, 3] rad"),

@@ -665,6 +665,7 @@ TRAIN = Grammar(
         "--curriculum-window": _pick(["1"], ["-1", "101"] + BAD_FLOAT),
         # invalid only: a valid retreat compiles another iteration (1e9 is above R_bar)
         "--curriculum-retreat": st.sampled_from(["1e9", "nan", "inf", "-inf", "abc", ""]),
+        "--entropy-cost-final": st.sampled_from(["-1", "2", "nan", "abc", ""]),  # invalid only
         "--devices": _pick(["1"], ["0", "2", HUGE] + BAD_INT),
         "--impl": _pick(["jax"], ["cuda", ""] + ([] if HAS_WARP else ["warp"])),
         "--resume": _pick(["@RUN"], ["nope", "afile", "emptydir", "@NOCKPT", "@BADCONFIG"]),

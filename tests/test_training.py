@@ -339,6 +339,44 @@ def test_curriculum_retreat_steps_mu_down_inside_the_iteration(cfg):
     assert int(state.curriculum.advances) == 0
 
 
+def test_entropy_cost_follows_mu_when_a_final_one_is_set():
+    fixed = ppo.PPOConfig(entropy_cost=1e-2)
+    assert ppo.entropy_cost_at(fixed, jnp.float32(1.0)) == 1e-2
+    ramp = dataclasses.replace(fixed, entropy_cost_final=2e-3)
+    for mu, want in [(0.0, 1e-2), (0.5, 6e-3), (1.0, 2e-3)]:
+        assert float(ppo.entropy_cost_at(ramp, jnp.float32(mu))) == pytest.approx(want)
+    per_env = jnp.asarray([0.0, 1.0], jnp.float32)  # one mu per env: their mean
+    assert float(ppo.entropy_cost_at(ramp, per_env)) == pytest.approx(6e-3)
+    with pytest.raises(ValueError, match="entropy_cost_final"):
+        dataclasses.replace(fixed, entropy_cost_final=-1.0).validate()
+
+
+def test_entropy_cost_final_reaches_the_update(cfg, template):
+    """At mu = 1 an iteration with entropy 1e-2 -> 0 updates the policy as one with a fixed
+    entropy cost of 0 does, and not as the fixed 1e-2 of the same start does."""
+    ramp = Run.build(override(cfg, **{"ppo.entropy_cost_final": 0.0}))
+    fixed_zero = Run.build(override(cfg, **{"ppo.entropy_cost": 0.0}))
+    fixed = Run.build(cfg)
+
+    def policy_after(run):
+        start = jax.tree.map(np.array, jax.device_get(template))  # a fresh copy: donated
+        start = start.replace(curriculum=start.curriculum.replace(mu=np.float32(1.0)))
+        state, metrics = run.iteration(ppo.shard_state(start, run.mesh))
+        return jax.device_get(state.params.policy), float(metrics["loss/entropy_cost"])
+
+    ramped, cost = policy_after(ramp)
+    zero, zero_cost = policy_after(fixed_zero)
+    default, default_cost = policy_after(fixed)
+    assert (cost, zero_cost, default_cost) == (0.0, 0.0, pytest.approx(1e-2))
+    for a, b in zip(jax.tree.leaves(ramped), jax.tree.leaves(zero), strict=True):
+        np.testing.assert_allclose(a, b, rtol=1e-6, atol=1e-7)
+    apart = max(
+        float(np.abs(a - b).max())
+        for a, b in zip(jax.tree.leaves(ramped), jax.tree.leaves(default), strict=True)
+    )
+    assert apart > 1e-6
+
+
 @pytest.mark.parametrize("retreat", [6.0, 9.0, float("inf")])
 def test_curriculum_retreat_must_be_below_r_bar(cfg, retreat):
     with pytest.raises(ValueError, match="curriculum retreat must be finite and below R_bar"):
