@@ -51,6 +51,14 @@ class TrainConfig:
     def iterations(self) -> int:
         return max(1, math.ceil(self.total_steps / self.ppo.env_steps_per_iteration))
 
+    def curriculum_r_bar(self) -> float:
+        """The threshold rule's R_bar: the config's, or the task's."""
+        from mjx_skills.tasks import get_task
+
+        if self.curriculum_threshold is not None:
+            return self.curriculum_threshold
+        return get_task(self.task, dict(self.task_options)).curriculum.threshold
+
     def curriculum_min_episodes(self) -> float:
         """Finished episodes (all devices) that each curriculum decision pools: the
         config's window, or the task's, times num_envs."""
@@ -88,10 +96,10 @@ class TrainConfig:
             raise ValueError(f"seed must be in [0, 2^31), got {self.seed}")
         from mjx_skills.tasks import get_task
 
-        task = get_task(self.task, dict(self.task_options))  # unknown task or option, bad value
+        get_task(self.task, dict(self.task_options))  # unknown task or option, bad value
         retreat = self.curriculum_retreat
         if retreat is not None:
-            r_bar = task.curriculum.threshold if r_bar is None else r_bar
+            r_bar = self.curriculum_r_bar()
             if not (math.isfinite(retreat) and retreat < r_bar):
                 raise ValueError(
                     f"curriculum retreat must be finite and below R_bar ({r_bar:g}), got {retreat}"

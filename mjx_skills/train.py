@@ -68,7 +68,7 @@ class Run:
     def initial_state(self) -> ppo.TrainState:
         c, spec = self.config, self.env.task.curriculum
         curriculum = threshold.init(
-            spec.threshold if c.curriculum_threshold is None else c.curriculum_threshold,
+            c.curriculum_r_bar(),
             spec.step if c.curriculum_step is None else c.curriculum_step,
             c.mu_init,
         )
