@@ -3,10 +3,15 @@
 # job as $OUT/JOB.tgz (JOB: below; `skills` unless named): its skills.json, curriculum
 # PNGs, log and run dirs, for render/eval here (`tar xzf JOB.tgz` gives results/, log and
 # runs/). With `fig7` first, run the Fig. 7 study instead (benchmarks/fig7.py; its sweep
-# comes back without checkpoints).
+# comes back without checkpoints). With `perf` first, run the performance grid instead
+# (benchmarks/throughput.py; results/throughput.json) and then MuJoCo Playground's Go1
+# joystick as the peer (../shared/bench/anchor_go1.py, outside the checkout: copy it to
+# .bench/ and carry that; it runs where the playground wheel is installed;
+# results/anchor_go1.json).
 #
 # One call:   bash benchmarks/gpu_skills.sh TASK[=MINUTES]... [skills.py flags]
 #             bash benchmarks/gpu_skills.sh fig7 [fig7.py flags]
+#             bash benchmarks/gpu_skills.sh perf [throughput.py flags, e.g. --grid --impls jax,warp]
 # Longer than one call (the device's 10-minute limit), on a machine kept warm:
 #   bash benchmarks/gpu_skills.sh --start TASK...   # install, launch detached, return
 #   bash benchmarks/gpu_skills.sh --wait SECONDS    # follow the logs; collect once all done
@@ -15,6 +20,10 @@
 # Each job's log, runs and results live under /tmp/jobs/NAME/ and come back as $OUT/NAME.tgz.
 # GPU memory then grows on demand (no preallocation) so the jobs fit side by side; their
 # times are each other's contention, an upper bound on a run alone.
+# impl=warp needs warp-lang (~150 MB, over one call's carry): split it into pieces
+# warp.0, warp.1, ... (`split -b 35M -d -a 1 WHEEL .wp/warp.`) and carry one per call in
+# .wp/ to the same warm machine (`bash benchmarks/gpu_skills.sh --carry` keeps each); other
+# wheels in .wp/ (mujoco-warp, playground) are kept the same way and installed with it.
 # Needs the wheels in .wheels/ (bash ../shared/bench/gpu_wheels.sh .wheels) and runs from
 # the repo root. The copy there has only the last landed .git under this session's tree:
 # write `git rev-parse --short HEAD > REVISION` here first and carry it with .wheels, so
@@ -38,8 +47,33 @@ install() {
   touch /tmp/site/.installed
 }
 
+keep_pieces() {  # the wheels carried in .wp/ so far, kept outside the checkout
+  mkdir -p /tmp/wparts && cp .wp/* /tmp/wparts/ 2>/dev/null || true
+  ls -la /tmp/wparts
+}
+
+install_extras() {  # warp-lang from its pieces, and any other carried wheel, once they are here
+  [ -f /tmp/site/.extras ] && return 0
+  ls /tmp/wparts/warp.* >/dev/null 2>&1 || return 0
+  cat /tmp/wparts/warp.* >/tmp/warp_lang-1.19.0-py3-none-manylinux_2_28_x86_64.whl
+  python3 -m pip install -q --no-index --no-deps --no-compile --target /tmp/site \
+    /tmp/warp_lang-1.19.0-py3-none-manylinux_2_28_x86_64.whl
+  for w in /tmp/wparts/*.whl; do
+    [ -f "$w" ] && python3 -m pip install -q --no-index --no-deps --no-compile --target /tmp/site "$w"
+  done
+  python3 -c "import warp, mujoco_warp; print('warp', warp.__version__)" || true
+  touch /tmp/site/.extras
+}
+
 train() {  # run from outside the repo: the checkout's mjx_skills/ would shadow the install
-  if [ "${1:-}" = fig7 ]; then
+  if [ "${1:-}" = perf ]; then
+    shift
+    (cd /tmp && python3 "$repo/benchmarks/throughput.py" "$@" --out "$dir/results/throughput.json")
+    if [ -f "$repo/.bench/anchor_go1.py" ] && python3 -c "import mujoco_playground" 2>/dev/null; then
+      (cd /tmp && OUT="$dir/results" PPO_STEPS=${PPO_STEPS:-30000000} \
+        python3 "$repo/.bench/anchor_go1.py" ppo)
+    fi
+  elif [ "${1:-}" = fig7 ]; then
     shift
     (cd /tmp && python3 "$repo/benchmarks/fig7.py" "$@" --sweep-dir "$dir/runs/fig7" \
       --out-dir "$dir/results")
@@ -75,10 +109,16 @@ all_done() {  # every started job's log ends with DONE
   for l in "$jobs"/*/log; do grep -q '^DONE' "$l" || return 1; done
 }
 
+keep_pieces >/dev/null
 case "${1:-}" in
+  --carry)  # keep this call's .wp/ pieces; say how the running jobs are doing
+    keep_pieces
+    for l in "$jobs"/*/log; do [ -f "$l" ] && echo "== $l" && tail -n 2 "$l"; done
+    ;;
   --start)
     shift
     install
+    [ "${1:-}" = perf ] && install_extras
     export XLA_PYTHON_CLIENT_PREALLOCATE=false  # room for the other jobs
     setsid nohup bash -c "$(declare -f train); repo=$repo dir=$dir; train $*; echo DONE \$?" \
       >"$log" 2>&1 </dev/null &
@@ -96,6 +136,7 @@ case "${1:-}" in
     ;;
   *)
     install
+    [ "${1:-}" = perf ] && install_extras
     train "$@" 2>&1 | tee "$log"
     collect
     ;;

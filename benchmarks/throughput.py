@@ -3,11 +3,15 @@
     python benchmarks/throughput.py [--task locomotion] [--num-envs 8192] [--iterations 20]
                                     [--out benchmarks/results/throughput.json]
     python benchmarks/throughput.py --grid --tasks locomotion,running_jump,backflip \
-        --sizes 4096,8192,16384,32768 [--impls jax,warp]
+        --sizes 4096,8192,16384,32768 [--impls jax,warp] \
+        [--raw-tasks double_jump,wall_backflip --raw-sizes 4096,8192,16384,32768]
 
 The grid measures every (task, size, impl) in its own process (so compile time and peak
 memory are that configuration's alone) and adds the results as `rows` beside the
-headline fields of the first task at --num-envs.
+headline fields of the first task at --num-envs. --raw-tasks x --raw-sizes add the raw
+ceiling alone (no training) for the sizes a task's training rows do not cover, one process
+per (task, impl): the scenes whose contact load differs (platforms, wall) at every size,
+without a training measurement for each.
 
 (a) raw ceiling: `lax.scan` over a batched `mjx.step` of the task's scene (the
     mjx-testspeed pattern of ../shared/bench/physics_speed.py), physics steps/s;
@@ -122,6 +126,23 @@ def measure(task: str, num_envs: int, iterations: int, raw_steps: int, impl: str
     }
 
 
+def measure_raw(task: str, sizes: list[int], raw_steps: int, impl: str) -> list[dict]:
+    """The raw ceiling alone of a task's scene at each size (one process, one model)."""
+    config = override(PRESETS["gpu"], task=task, **{"env.impl": impl})
+    env = Env(get_task(task), config.env)
+    rows = []
+    for n in sizes:
+        row = {"task": task, "scene": env.task.scene, "impl": impl, "num_envs": n}
+        try:
+            raw = raw_physics_steps_per_s(env, n, raw_steps)
+        except Exception as e:  # e.g. out of memory at the largest size: keep the others
+            rows.append(row | {"error": str(e).splitlines()[0][:200]})
+            continue
+        print(f"{task} {impl} {n}: raw physics {raw:,.0f} steps/s", file=sys.stderr, flush=True)
+        rows.append(row | {"raw_physics_steps_per_s": round(raw)})
+    return rows
+
+
 def run_child(script: str, args: list[str]) -> dict:
     """`script` with `args` in a fresh process (its own compile and peak memory): its last
     stdout line, parsed; a failure (e.g. out of memory) as {"args", "error"}."""
@@ -146,12 +167,18 @@ def warp_version() -> str | None:
         return None
 
 
+def _sizes(text: str) -> list[int]:
+    return [int(x) for x in text.split(",") if x]
+
+
 def grid_rows(a: argparse.Namespace) -> list[dict]:
-    """Each (task, size, impl) in a fresh process of this script."""
+    """Each (task, size, impl) in a fresh process of this script, then the raw-only
+    ceilings of --raw-tasks at the --raw-sizes no training row measured."""
     rows = []
-    for task in a.tasks.split(","):
+    tasks = [t for t in a.tasks.split(",") if t]
+    for task in tasks:
         for impl in a.impls.split(","):
-            for n in (int(x) for x in a.sizes.split(",")):
+            for n in _sizes(a.sizes):
                 args = ["--row", "--task", task, "--num-envs", str(n), "--impl", impl]
                 args += ["--iterations", str(a.iterations), "--raw-steps", str(a.raw_steps)]
                 row = run_child(__file__, args)
@@ -159,6 +186,18 @@ def grid_rows(a: argparse.Namespace) -> list[dict]:
                     row = {"task": task, "impl": impl, "num_envs": n, "error": row["error"]}
                 rows.append(row)
                 print(json.dumps(rows[-1]), flush=True)
+    for task in [t for t in a.raw_tasks.split(",") if t]:
+        sizes = [n for n in _sizes(a.raw_sizes) if task not in tasks or n not in _sizes(a.sizes)]
+        for impl in a.impls.split(","):
+            if not sizes:
+                continue
+            args = ["--raw-row", "--task", task, "--impl", impl, "--raw-steps", str(a.raw_steps)]
+            out = run_child(__file__, args + ["--raw-sizes", ",".join(map(str, sizes))])
+            if isinstance(out, dict):  # the child failed: one error row for its sizes
+                failed = {"task": task, "impl": impl, "error": out["error"]}
+                out = [failed | {"num_envs": n} for n in sizes]
+            rows += out
+            print(json.dumps(out), flush=True)
     return rows
 
 
@@ -173,13 +212,19 @@ def main() -> None:
     p.add_argument("--tasks", default="locomotion,running_jump,backflip")
     p.add_argument("--sizes", default="4096,8192,16384,32768")
     p.add_argument("--impls", default="jax")
+    p.add_argument("--raw-tasks", default="", help="tasks whose raw ceiling alone is measured")
+    p.add_argument("--raw-sizes", default="4096,8192,16384,32768")
     p.add_argument("--row", action="store_true", help=argparse.SUPPRESS)  # one grid cell
+    p.add_argument("--raw-row", action="store_true", help=argparse.SUPPRESS)  # raw-only cells
     p.add_argument(
         "--out", type=pathlib.Path, default=pathlib.Path("benchmarks/results/throughput.json")
     )
     a = p.parse_args()
     if a.row:
         print(json.dumps(measure(a.task, a.num_envs, a.iterations, a.raw_steps, a.impl)))
+        return
+    if a.raw_row:
+        print(json.dumps(measure_raw(a.task, _sizes(a.raw_sizes), a.raw_steps, a.impl)))
         return
 
     rows = grid_rows(a) if a.grid else []
@@ -206,6 +251,8 @@ def main() -> None:
     if a.grid:
         result["rows"] = rows
         result["command"] += f" --grid --tasks {a.tasks} --sizes {a.sizes} --impls {a.impls}"
+        if a.raw_tasks:
+            result["command"] += f" --raw-tasks {a.raw_tasks} --raw-sizes {a.raw_sizes}"
     write_result(a.out, result)
 
 
