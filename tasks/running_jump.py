@@ -10,6 +10,8 @@ mu at each reset. The paper's reward terms, sign-free with signed weights below:
   obstacle, whose knots follow the obstacle's height (so the robot jumps, instead of
   stopping before the obstacle or pushing through it);
 - `obstacle_contact`: 1 while any robot geom (trunk, feet, calves) touches the obstacle;
+- `obstacle_first_contact`: 1 at the step of the episode's first such contact, a one-off
+  cost the size of what a touch forfeits (success needs no contact; see WEIGHTS);
 - `upright_after_passing`: once the trunk is past the obstacle, how upright it is
   (`posture.uprightness`: 1 level, 1/2 at 20 deg), paid every step: the landing the
   success detector asks for (not one of the paper's terms; see WEIGHTS for why);
@@ -48,6 +50,7 @@ HOLD_STEPS = 100  # 1 s on the feet after landing
 # (benchmarks/results/skills_cpu_probes.json). A fall also forfeits the rest of the
 # episode's forward-velocity reward, so it stays the worse outcome.
 TERMINATION_PENALTY = 2.0
+TOUCH_COST = 3.0  # the first robot-obstacle contact of an episode (see WEIGHTS)
 
 # the pairs of assets/scene_obstacle.xml the task reads, in this order
 OBSTACLE_PAIRS = GO1.pairs_with("obstacle")  # trunk, 4 feet, 4 calves
@@ -58,6 +61,15 @@ WEIGHTS = {
     "joint_torque_l2": -2e-4,
     "trajectory_deviation_l2": -20.0,
     "obstacle_contact": -10.0,
+    # Not among the paper's terms. At 0.1 a step of contact, a toe clipping the obstacle
+    # for a few steps cost ~0.3 of a ~6 return, so touching and clearing paid nearly the
+    # same: in the pooled 15-min H200 run (fe1c145) the policy's mode touched the obstacle
+    # in 100 % of the in-training evaluations from mu 0.2 on (return ~5.8, never a fall)
+    # while its samples cleared about half the time, and the threshold rule advanced on
+    # those touching returns. The first contact now costs TOUCH_COST once: a touched run
+    # earns ~3 less than a clean one, still more than standing still (~0), so the cheapest
+    # escape from a hard obstacle stays running at it, not stopping.
+    "obstacle_first_contact": -TOUCH_COST / CONTROL_DT,
     # Not among the paper's terms. Without it, a 15-min H200 run (96f43e2) cleared 0.27 m
     # in 55-75 % of its episodes but landed in 1-11 %: past the obstacle the trunk was
     # tilted over 26 deg in 53 % of the steps (20 deg of pitch, 16 of roll on average),
@@ -70,11 +82,11 @@ WEIGHTS = {
 # R_bar: running the 3 s near the 3 m/s cap earns up to ~9 of forward-velocity reward
 # (dt-scaled); a run at ~2 m/s that clears the obstacle cleanly, net of torque and
 # deviation, earns ~6, and landing level adds up to ~1.8 (the ~1.8 s after passing).
-# 6.0 asks for that clean jump and most of the level landing before the obstacle grows
-# (the sloppy landings above earn ~0.5 of it), and is out of reach of a policy that stops
-# at the obstacle or runs into it (contact costs 0.1 a step). The step of 0.02 raises the
-# obstacle by 9 mm (0.45 m over 50 advances): a policy that clears one height clears the
-# next with the same motion, scaled slightly.
+# 6.0 asked for that clean jump and most of the level landing before the obstacle grows
+# (the sloppy landings above earn ~0.5 of it), out of reach of a policy that stops at the
+# obstacle or runs into it (contact costs 0.1 a step, and now the first contact 3). The
+# step of 0.02 raises the obstacle by 9 mm (0.45 m over 50 advances): a policy that clears
+# one height clears the next with the same motion, scaled slightly.
 # Measured (15-min H200 run, commit 896988d, episode-weighted over stretches of ~400
 # iterations): mean return 5.6-5.7 at 50-60 % success, 5.2 at 36 %; survivors alone (62-70 %
 # success) averaged ~6.1. The rule then decided on one iteration's episodes, which were
@@ -85,7 +97,10 @@ WEIGHTS = {
 # obstacle reached 0.274 m at 12.6 min with 50-64 % of the episodes succeeding, then the
 # policy collapsed to standing still as at 0.32 m before: the pooled rule did not prevent
 # it, so the collapse is not (only) the curriculum outrunning the policy (skills.json).
-THRESHOLD = 6.0
+# Since the first contact costs TOUCH_COST, a touched run that stays on its feet earns
+# ~3 where a clean one earns ~6.5: 5.5 is then passed at ~70 % clean clearances (about
+# the share the pooled 5.5 run had at ~55 %, with touches almost free), untested on a GPU.
+THRESHOLD = 5.5
 STEP = 0.02
 
 GUIDE = ClampedSpline.through(KNOTS_X)
@@ -134,6 +149,10 @@ def obstacle_contact(robot: RobotState) -> jax.Array:
     return jnp.max(robot.contacts[: len(OBSTACLE_PAIRS)])
 
 
+def obstacle_first_contact(robot: RobotState, m: Memory) -> jax.Array:
+    return jnp.where(m.touched, 0.0, obstacle_contact(robot))
+
+
 def upright_after_passing(robot: RobotState, m: Memory) -> jax.Array:
     return jnp.where(m.passed, uprightness(robot), 0.0)
 
@@ -154,6 +173,7 @@ def reward(robot: RobotState, action: jax.Array, last_action: jax.Array, p: Para
         "joint_torque_l2": joint_torque_l2(robot),
         "trajectory_deviation_l2": trajectory_deviation_l2(robot, p),
         "obstacle_contact": obstacle_contact(robot),
+        "obstacle_first_contact": obstacle_first_contact(robot, m),
         "upright_after_passing": upright_after_passing(robot, m),
     }
     return weighted_reward(terms, WEIGHTS, CONTROL_DT)

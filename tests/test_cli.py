@@ -74,7 +74,7 @@ def tiny_run_dir(path, **fields):
         (["locomotion", "--curriculum-window", "nan"], "--curriculum-window"),
         (
             ["running_jump", "--curriculum-retreat", "6"],
-            "retreat must be finite and below R_bar (6)",
+            "retreat must be finite and below R_bar (5.5)",
         ),
         (["locomotion", "--curriculum-retreat", "nan"], "--curriculum-retreat"),
         (["backflip", "--entropy-cost-final", "-1"], "entropy_cost_final must be in [0, 1]"),

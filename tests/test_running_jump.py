@@ -120,6 +120,23 @@ def test_touching_the_obstacle_is_penalised_and_the_floor_is_not():
     assert parts(robot(contacts=feet_down))["obstacle_contact"] == 0.0
 
 
+def test_only_the_first_contact_with_the_obstacle_costs_the_touch():
+    p = RJ.TASK.params(jnp.float32(1.0))
+    touched = RJ.TASK.init_memory().replace(touched=jnp.asarray(True))
+
+    def first(r, m):
+        return float(
+            RJ.TASK.reward(r, jnp.zeros(12), jnp.zeros(12), p, m)[1]["obstacle_first_contact"]
+        )
+
+    assert first(robot(), RJ.TASK.init_memory()) == 0.0
+    for k in range(len(RJ.OBSTACLE_PAIRS)):  # trunk, any foot, any calf: 3 once
+        assert first(robot(contacts=[k]), RJ.TASK.init_memory()) == pytest.approx(-3.0)
+    assert first(robot(contacts=[0]), touched) == 0.0  # later contacts cost per step only
+    feet_down = range(len(RJ.OBSTACLE_PAIRS), N_CONTACTS)
+    assert first(robot(contacts=feet_down), RJ.TASK.init_memory()) == 0.0
+
+
 def test_standing_upright_pays_only_once_past_the_obstacle():
     p = RJ.TASK.params(jnp.float32(1.0))
     passed = RJ.TASK.init_memory().replace(passed=jnp.asarray(True))

@@ -377,11 +377,11 @@ def test_entropy_cost_final_reaches_the_update(cfg, template):
     assert apart > 1e-6
 
 
-@pytest.mark.parametrize("retreat", [6.0, 9.0, float("inf")])
+@pytest.mark.parametrize("retreat", [5.5, 9.0, float("inf")])
 def test_curriculum_retreat_must_be_below_r_bar(cfg, retreat):
     with pytest.raises(ValueError, match="curriculum retreat must be finite and below R_bar"):
         override(cfg, task="running_jump", curriculum_retreat=retreat).validate()
-    override(cfg, task="running_jump", curriculum_retreat=5.9).validate()  # R_bar 6.0
+    override(cfg, task="running_jump", curriculum_retreat=5.4).validate()  # R_bar 5.5
 
 
 def test_checkpoint_from_before_a_config_field_existed(cfg, template, run_a, tmp_path):
