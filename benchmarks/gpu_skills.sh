@@ -52,17 +52,19 @@ keep_pieces() {  # the wheels carried in .wp/ so far, kept outside the checkout
   ls -la /tmp/wparts
 }
 
-install_extras() {  # warp-lang from its pieces, and any other carried wheel, once they are here
-  [ -f /tmp/site/.extras ] && return 0
-  ls /tmp/wparts/warp.* >/dev/null 2>&1 || return 0
-  cat /tmp/wparts/warp.* >/tmp/warp_lang-1.19.0-py3-none-manylinux_2_28_x86_64.whl
-  python3 -m pip install -q --no-index --no-deps --no-compile --target /tmp/site \
-    /tmp/warp_lang-1.19.0-py3-none-manylinux_2_28_x86_64.whl
+install_extras() {  # warp-lang from its pieces and any other carried wheel, each once
+  if ls /tmp/wparts/warp.* >/dev/null 2>&1 && [ ! -f /tmp/site/.warp ]; then
+    cat /tmp/wparts/warp.* >/tmp/warp_lang-1.19.0-py3-none-manylinux_2_28_x86_64.whl
+    python3 -m pip install -q --no-index --no-deps --no-compile --target /tmp/site \
+      /tmp/warp_lang-1.19.0-py3-none-manylinux_2_28_x86_64.whl
+    touch /tmp/site/.warp
+  fi
   for w in /tmp/wparts/*.whl; do
-    [ -f "$w" ] && python3 -m pip install -q --no-index --no-deps --no-compile --target /tmp/site "$w"
+    [ -f "$w" ] && [ ! -f "$w.done" ] || continue
+    python3 -m pip install -q --no-index --no-deps --no-compile --target /tmp/site "$w"
+    touch "$w.done"
   done
-  python3 -c "import warp, mujoco_warp; print('warp', warp.__version__)" || true
-  touch /tmp/site/.extras
+  python3 -c "import warp, mujoco_warp; print('warp', warp.__version__)" 2>/dev/null || true
 }
 
 train() {  # run from outside the repo: the checkout's mjx_skills/ would shadow the install
