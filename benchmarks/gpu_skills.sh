@@ -74,6 +74,8 @@ train() {  # run from outside the repo: the checkout's mjx_skills/ would shadow 
     if [ -f "$repo/.bench/anchor_go1.py" ] && python3 -c "import mujoco_playground" 2>/dev/null; then
       (cd /tmp && OUT="$dir/results" PPO_STEPS=${PPO_STEPS:-30000000} \
         python3 "$repo/.bench/anchor_go1.py" ppo)
+      python3 "$repo/benchmarks/peer.py" "$dir/results/throughput.json" \
+        "$dir/results/anchor_go1.json" || true
     fi
   elif [ "${1:-}" = fig7 ]; then
     shift
