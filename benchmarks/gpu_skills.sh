@@ -21,7 +21,8 @@
 # GPU memory then grows on demand (no preallocation) so the jobs fit side by side; their
 # times are each other's contention, an upper bound on a run alone.
 # impl=warp needs warp-lang (~150 MB, over one call's carry): split it into pieces
-# warp.0, warp.1, ... (`split -b 35M -d -a 1 WHEEL .wp/warp.`) and carry one per call in
+# warp.0, warp.1, ... (`split -b 36M -d -a 1 WHEEL .wp/warp.`: each beside the ~26 MiB
+# tree stays under a call's 64 MiB) and carry one per call in
 # .wp/ to the same warm machine (`bash benchmarks/gpu_skills.sh --carry` keeps each); other
 # wheels in .wp/ (mujoco-warp, playground) are kept the same way and installed with it.
 # Needs the wheels in .wheels/ (bash ../shared/bench/gpu_wheels.sh .wheels) and runs from
@@ -117,7 +118,9 @@ keep_pieces >/dev/null
 case "${1:-}" in
   --carry)  # keep this call's .wp/ pieces; say how the running jobs are doing
     keep_pieces
-    for l in "$jobs"/*/log; do [ -f "$l" ] && echo "== $l" && tail -n 2 "$l"; done
+    for l in "$jobs"/*/log; do
+      if [ -f "$l" ]; then echo "== $l"; tail -n 2 "$l"; fi
+    done
     ;;
   --start)
     shift
