@@ -23,9 +23,12 @@ def robot(**kw) -> RobotState:
     return hand_robot(n_contacts=N_CONTACTS, **kw)
 
 
-def parts(r, mu=1.0):
+def parts(r, mu=1.0, **memory):
+    """The weighted reward terms of state `r`, with the episode's memory so far (`memory`:
+    fields to set on a fresh one, e.g. passed=True)."""
     p = RJ.TASK.params(jnp.float32(mu))
-    _, terms = RJ.TASK.reward(r, jnp.zeros(12), jnp.zeros(12), p, RJ.TASK.init_memory())
+    m = RJ.TASK.init_memory().replace(**{k: jnp.asarray(v) for k, v in memory.items()})
+    _, terms = RJ.TASK.reward(r, jnp.zeros(12), jnp.zeros(12), p, m)
     return {k: float(v) for k, v in terms.items()}
 
 
@@ -121,36 +124,26 @@ def test_touching_the_obstacle_is_penalised_and_the_floor_is_not():
 
 
 def test_only_the_first_contact_with_the_obstacle_costs_the_touch():
-    p = RJ.TASK.params(jnp.float32(1.0))
-    touched = RJ.TASK.init_memory().replace(touched=jnp.asarray(True))
+    def first(r, **memory):
+        return parts(r, **memory)["obstacle_first_contact"]
 
-    def first(r, m):
-        return float(
-            RJ.TASK.reward(r, jnp.zeros(12), jnp.zeros(12), p, m)[1]["obstacle_first_contact"]
-        )
-
-    assert first(robot(), RJ.TASK.init_memory()) == 0.0
+    assert first(robot()) == 0.0
     for k in range(len(RJ.OBSTACLE_PAIRS)):  # trunk, any foot, any calf: 3 once
-        assert first(robot(contacts=[k]), RJ.TASK.init_memory()) == pytest.approx(-3.0)
-    assert first(robot(contacts=[0]), touched) == 0.0  # later contacts cost per step only
+        assert first(robot(contacts=[k])) == pytest.approx(-3.0)
+    assert first(robot(contacts=[0]), touched=True) == 0.0  # later contacts: per step only
     feet_down = range(len(RJ.OBSTACLE_PAIRS), N_CONTACTS)
-    assert first(robot(contacts=feet_down), RJ.TASK.init_memory()) == 0.0
+    assert first(robot(contacts=feet_down)) == 0.0
 
 
 def test_standing_upright_pays_only_once_past_the_obstacle():
-    p = RJ.TASK.params(jnp.float32(1.0))
-    passed = RJ.TASK.init_memory().replace(passed=jnp.asarray(True))
+    def upright(r, **memory):
+        return parts(r, **memory)["upright_after_passing"]
 
-    def upright(r, m):
-        return float(
-            RJ.TASK.reward(r, jnp.zeros(12), jnp.zeros(12), p, m)[1]["upright_after_passing"]
-        )
-
-    assert upright(robot(x=FAR), RJ.TASK.init_memory()) == 0.0  # the run-up earns none
-    assert upright(robot(x=FAR), passed) == pytest.approx(1.0 * DT)  # level: the full weight
+    assert upright(robot(x=FAR)) == 0.0  # the run-up earns none
+    assert upright(robot(x=FAR), passed=True) == pytest.approx(1.0 * DT)  # level: full weight
     tilted = robot(x=FAR, pitch=np.radians(20.0))  # half at 20 deg, ~0 on its back
-    assert upright(tilted, passed) == pytest.approx(0.5 * DT, rel=1e-3)
-    assert upright(robot(x=FAR, pitch=np.pi), passed) == pytest.approx(0.0, abs=1e-6)
+    assert upright(tilted, passed=True) == pytest.approx(0.5 * DT, rel=1e-3)
+    assert upright(robot(x=FAR, pitch=np.pi), passed=True) == pytest.approx(0.0, abs=1e-6)
 
 
 def test_termination():
