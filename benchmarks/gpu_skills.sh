@@ -54,10 +54,10 @@ keep_pieces() {  # the wheels carried in .wp/ so far, kept outside the checkout
 }
 
 install_extras() {  # warp-lang from its pieces and any other carried wheel, each once
+  local wheel=/tmp/warp_lang-1.19.0-py3-none-manylinux_2_28_x86_64.whl  # pyproject's pin
   if ls /tmp/wparts/warp.* >/dev/null 2>&1 && [ ! -f /tmp/site/.warp ]; then
-    cat /tmp/wparts/warp.* >/tmp/warp_lang-1.19.0-py3-none-manylinux_2_28_x86_64.whl
-    python3 -m pip install -q --no-index --no-deps --no-compile --target /tmp/site \
-      /tmp/warp_lang-1.19.0-py3-none-manylinux_2_28_x86_64.whl
+    cat /tmp/wparts/warp.* >"$wheel"
+    python3 -m pip install -q --no-index --no-deps --no-compile --target /tmp/site "$wheel"
     touch /tmp/site/.warp
   fi
   for w in /tmp/wparts/*.whl; do

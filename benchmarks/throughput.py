@@ -167,18 +167,23 @@ def warp_version() -> str | None:
         return None
 
 
+def _names(text: str) -> list[str]:
+    """A comma-separated flag's items ("" is none)."""
+    return [x for x in text.split(",") if x]
+
+
 def _sizes(text: str) -> list[int]:
-    return [int(x) for x in text.split(",") if x]
+    return [int(x) for x in _names(text)]
 
 
 def grid_rows(a: argparse.Namespace) -> list[dict]:
     """Each (task, size, impl) in a fresh process of this script, then the raw-only
     ceilings of --raw-tasks at the --raw-sizes no training row measured."""
     rows = []
-    tasks = [t for t in a.tasks.split(",") if t]
+    tasks, impls, trained = _names(a.tasks), _names(a.impls), _sizes(a.sizes)
     for task in tasks:
-        for impl in a.impls.split(","):
-            for n in _sizes(a.sizes):
+        for impl in impls:
+            for n in trained:
                 args = ["--row", "--task", task, "--num-envs", str(n), "--impl", impl]
                 args += ["--iterations", str(a.iterations), "--raw-steps", str(a.raw_steps)]
                 row = run_child(__file__, args)
@@ -186,11 +191,9 @@ def grid_rows(a: argparse.Namespace) -> list[dict]:
                     row = {"task": task, "impl": impl, "num_envs": n, "error": row["error"]}
                 rows.append(row)
                 print(json.dumps(rows[-1]), flush=True)
-    for task in [t for t in a.raw_tasks.split(",") if t]:
-        sizes = [n for n in _sizes(a.raw_sizes) if task not in tasks or n not in _sizes(a.sizes)]
-        for impl in a.impls.split(","):
-            if not sizes:
-                continue
+    for task in _names(a.raw_tasks):
+        sizes = [n for n in _sizes(a.raw_sizes) if task not in tasks or n not in trained]
+        for impl in impls if sizes else []:
             args = ["--raw-row", "--task", task, "--impl", impl, "--raw-steps", str(a.raw_steps)]
             out = run_child(__file__, args + ["--raw-sizes", ",".join(map(str, sizes))])
             if isinstance(out, dict):  # the child failed: one error row for its sizes
