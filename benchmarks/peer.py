@@ -15,6 +15,7 @@ from __future__ import annotations
 import json
 import pathlib
 import sys
+from typing import NoReturn
 
 
 def peer_substeps(env_name: str) -> int:
@@ -39,15 +40,29 @@ def with_peer(ours: dict, anchor: dict, substeps: int) -> dict:
     }
 
 
+def load(path: pathlib.Path, key: str, why: str) -> dict:
+    """The JSON object in `path`, which must hold `key`; else one line and exit 2."""
+    try:
+        data = json.loads(path.read_text())
+    except (OSError, ValueError) as e:
+        fail(f"{path}: {e}")
+    if not isinstance(data, dict) or key not in data:
+        fail(f"{path}: no '{key}' entry ({why})")
+    return data
+
+
+def fail(message: str) -> NoReturn:
+    print(f"peer.py: {message}", file=sys.stderr)
+    sys.exit(2)
+
+
 def main() -> None:
     if len(sys.argv) != 3:
-        print("usage: python benchmarks/peer.py THROUGHPUT_JSON ANCHOR_JSON", file=sys.stderr)
-        sys.exit(2)
+        fail("usage: python benchmarks/peer.py THROUGHPUT_JSON ANCHOR_JSON")
     out, anchor_path = pathlib.Path(sys.argv[1]), pathlib.Path(sys.argv[2])
-    anchor = json.loads(anchor_path.read_text())
-    if "ppo" not in anchor:
-        sys.exit(f"{anchor_path}: no 'ppo' entry (did the peer's training run?)")
-    merged = with_peer(json.loads(out.read_text()), anchor, peer_substeps(anchor["ppo"]["env"]))
+    ours = load(out, "train_physics_steps_per_s", "did throughput.py's headline row run?")
+    anchor = load(anchor_path, "ppo", "did the peer's training run?")
+    merged = with_peer(ours, anchor, peer_substeps(anchor["ppo"]["env"]))
     out.write_text(json.dumps(merged, indent=1) + "\n")
     print({k: v for k, v in merged.items() if k.startswith(("peer", "speedup"))})
 
