@@ -92,22 +92,26 @@ class Run:
         """What an evaluation of `state` reads: params, normaliser, mu, iteration."""
         return state.params, state.normalizer, state.curriculum.mu, state.iteration
 
-    def _evaluate(self, params, normalizer, mu: jax.Array, iteration: jax.Array) -> dict:
-        """The evaluation at the current mu and at mu = 1, in one batched call."""
+    def _eval_args(self, params, normalizer, mu: jax.Array, iteration: jax.Array) -> tuple:
+        """The evaluator's arguments: the current mu and mu = 1 (one batched call), and a
+        key of the iteration."""
         key = jax.random.fold_in(jax.random.PRNGKey(self.config.seed + 1), iteration)
         mus = jnp.stack([jnp.mean(mu), jnp.float32(1.0)])
-        return self.evaluate(params, normalizer, mus, key)
+        return params, normalizer, mus, key
 
     def evaluator_warmup(self, state: ppo.TrainState) -> Callable[[], None]:
-        """A call that evaluates a copy of `state` once and drops the numbers. Run on a
-        worker thread at the start, it compiles the evaluator while the first iterations
-        run, not at the first evaluation (16 s on an H100 for a flip, 5 % of its 5-minute
-        run). A copy, made here: the iteration donates the state's buffers."""
-        args = jax.tree.map(jnp.copy, self._eval_inputs(state))
-        return lambda: jax.block_until_ready(self._evaluate(*args))
+        """A call that compiles the evaluator for `state`. Run on a worker thread at the
+        start, it compiles while the first iterations run, not at the first evaluation
+        (16 s on an H100 for a flip, 5 % of its 5-minute run); that evaluation finds the
+        executable in JAX's cache. It only compiles: an evaluation executed on the worker
+        beside the iteration deadlocked XLA's CPU client (a resumed running-jump run on 2
+        cores hung at its first iteration, every thread idle). Traced and lowered here, on
+        the calling thread, before the iteration donates the state's buffers."""
+        lowered = self.evaluate.lower(*self._eval_args(*self._eval_inputs(state)))
+        return lambda: lowered.compile()
 
     def eval_row(self, state: ppo.TrainState) -> dict:
-        m = jax.device_get(self._evaluate(*self._eval_inputs(state)))
+        m = jax.device_get(self.evaluate(*self._eval_args(*self._eval_inputs(state))))
         return {
             f"{prefix}/{k}": float(v[i])
             for i, prefix in enumerate(("eval", "eval_mu1"))

@@ -132,13 +132,47 @@ def damage(step_dir, mode: str) -> None:
 # --- evaluation ----------------------------------------------------------------------------
 
 
-def test_the_evaluator_compiles_once_with_its_warmup(cfg, tmp_path):
-    """The evaluation compiled on the worker thread at the start is the one the loop
-    calls (same signature: no second compile), and the copy it evaluates survives the
-    iteration donating the state's buffers."""
+@pytest.fixture
+def compiles():
+    """The names of JAX's compile steps (trace, lower, XLA compile) run while the test
+    runs, from jax.monitoring."""
+    events: list[str] = []
+
+    def listen(name: str, _secs: float, **_kw) -> None:
+        if name.startswith("/jax/core/compile/"):
+            events.append(name)
+
+    jax.monitoring.register_event_duration_secs_listener(listen)
+    yield events
+    jax.monitoring.unregister_event_duration_listener(listen)
+
+
+def test_the_evaluation_runs_what_its_warmup_compiled(cfg, compiles):
+    """The warm-up compiles (runs nothing: an evaluation executed beside the iteration
+    deadlocked XLA's CPU client), and the evaluation then finds it all cached: no trace,
+    lowering or compile of its own. Without the warm-up the same evaluation traces and
+    compiles, so the check can fail."""
+    run = Run.build(cfg)
+    state = run.initial_state()
+    run.evaluate.clear_cache()
+    run.eval_row(state)
+    assert compiles  # traced at least (XLA's compile may come from the persistent cache)
+
+    run.evaluate.clear_cache()
+    warm = run.evaluator_warmup(state)
+    warm()
+    compiles.clear()
+    row = run.eval_row(state)
+    assert compiles == []
+    assert np.isfinite(row["eval_mu1/return"])
+
+
+def test_training_evaluates_with_its_warmup(cfg, tmp_path):
+    """The loop's evaluations (at the end here) reuse the warm-up's compile: one entry
+    in the evaluator's cache."""
     run = Run.build(cfg)
     run.evaluate.clear_cache()
-    row = train(cfg, tmp_path / "run", say=quiet, stop_after=2)  # evaluates at the end
+    row = train(cfg, tmp_path / "run", say=quiet, stop_after=2)
     assert np.isfinite(row["eval_mu1/return"])
     assert run.evaluate._cache_size() == 1
 
