@@ -87,19 +87,14 @@ class Run:
         a fixed rate, for runs saved before it came)."""
         return {"config": _structural(TrainConfig(task=self.config.task))}
 
-    @staticmethod
-    def _eval_inputs(state: ppo.TrainState) -> tuple:
-        """What an evaluation of `state` reads: params, normaliser, mu, iteration."""
-        return state.params, state.normalizer, state.curriculum.mu, state.iteration
+    def _eval_args(self, state: ppo.TrainState) -> tuple:
+        """The evaluator's arguments for `state`: params, normaliser, the current mu and
+        mu = 1 (one batched call), and a key of the iteration."""
+        key = jax.random.fold_in(jax.random.PRNGKey(self.config.seed + 1), state.iteration)
+        mus = jnp.stack([jnp.mean(state.curriculum.mu), jnp.float32(1.0)])
+        return state.params, state.normalizer, mus, key
 
-    def _eval_args(self, params, normalizer, mu: jax.Array, iteration: jax.Array) -> tuple:
-        """The evaluator's arguments: the current mu and mu = 1 (one batched call), and a
-        key of the iteration."""
-        key = jax.random.fold_in(jax.random.PRNGKey(self.config.seed + 1), iteration)
-        mus = jnp.stack([jnp.mean(mu), jnp.float32(1.0)])
-        return params, normalizer, mus, key
-
-    def evaluator_warmup(self, state: ppo.TrainState) -> Callable[[], None]:
+    def evaluator_warmup(self, state: ppo.TrainState) -> Callable[[], object]:
         """A call that compiles the evaluator for `state`. Run on a worker thread at the
         start, it compiles while the first iterations run, not at the first evaluation
         (16 s on an H100 for a flip, 5 % of its 5-minute run); that evaluation finds the
@@ -107,11 +102,10 @@ class Run:
         beside the iteration deadlocked XLA's CPU client (a resumed running-jump run on 2
         cores hung at its first iteration, every thread idle). Traced and lowered here, on
         the calling thread, before the iteration donates the state's buffers."""
-        lowered = self.evaluate.lower(*self._eval_args(*self._eval_inputs(state)))
-        return lambda: lowered.compile()
+        return self.evaluate.lower(*self._eval_args(state)).compile
 
     def eval_row(self, state: ppo.TrainState) -> dict:
-        m = jax.device_get(self.evaluate(*self._eval_args(*self._eval_inputs(state))))
+        m = jax.device_get(self.evaluate(*self._eval_args(state)))
         return {
             f"{prefix}/{k}": float(v[i])
             for i, prefix in enumerate(("eval", "eval_mu1"))
