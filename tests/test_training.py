@@ -168,8 +168,9 @@ def test_the_evaluation_runs_what_its_warmup_compiled(cfg, compiles):
 
 
 def test_training_evaluates_with_its_warmup(cfg, tmp_path):
-    """The loop's evaluations (at the end here) reuse the warm-up's compile: one entry
-    in the evaluator's cache."""
+    """The loop, with its warm-up compiling on the worker, evaluates (at the end here)
+    and keeps one executable of the evaluator. That the evaluation reuses the warm-up's
+    compile is checked above, where the two can be told apart."""
     run = Run.build(cfg)
     run.evaluate.clear_cache()
     row = train(cfg, tmp_path / "run", say=quiet, stop_after=2)
