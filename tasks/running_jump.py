@@ -23,6 +23,8 @@ its feet and stays on them (upright, trunk clear of the ground) for 1 s.
 
 from __future__ import annotations
 
+import functools
+
 import jax
 import jax.numpy as jnp
 from flax import struct
@@ -167,7 +169,14 @@ def past_obstacle(robot: RobotState) -> jax.Array:
     return rear > OBSTACLE_X + OBSTACLE_HALF_SIZE[0]
 
 
-def reward(robot: RobotState, action: jax.Array, last_action: jax.Array, p: Params, m: Memory):
+def reward(
+    robot: RobotState,
+    action: jax.Array,
+    last_action: jax.Array,
+    p: Params,
+    m: Memory,
+    weights: dict[str, float] = WEIGHTS,
+):
     terms = {
         "forward_velocity": forward_velocity(robot, MAX_SPEED),
         "joint_torque_l2": joint_torque_l2(robot),
@@ -176,7 +185,7 @@ def reward(robot: RobotState, action: jax.Array, last_action: jax.Array, p: Para
         "obstacle_first_contact": obstacle_first_contact(robot, m),
         "upright_after_passing": upright_after_passing(robot, m),
     }
-    return weighted_reward(terms, WEIGHTS, CONTROL_DT)
+    return weighted_reward(terms, weights, CONTROL_DT)
 
 
 def terminated(robot: RobotState, p: Params) -> jax.Array:
@@ -228,11 +237,15 @@ def episode_stats(m: Memory) -> dict[str, jax.Array]:
     }
 
 
-def make(obstacle_height: float = 0.40) -> Task:
-    """The task with the obstacle's target height (m, at mu = 1)."""
+def make(obstacle_height: float = 0.40, touch_cost: float = TOUCH_COST) -> Task:
+    """The task with the obstacle's target height (m, at mu = 1) and the cost of the
+    episode's first contact with it (return units; 0 leaves the per-step cost alone)."""
     top = 2 * OBSTACLE_HALF_SIZE[2]
     if not 0.0 < obstacle_height <= top:
         raise ValueError(f"obstacle_height must be in (0, {top:g}] m, got {obstacle_height}")
+    if not 0.0 <= touch_cost <= 100.0:
+        raise ValueError(f"touch_cost must be in [0, 100], got {touch_cost}")
+    weights = WEIGHTS | {"obstacle_first_contact": -touch_cost / CONTROL_DT}
 
     def params(mu: jax.Array) -> Params:
         return Params(
@@ -257,7 +270,7 @@ def make(obstacle_height: float = 0.40) -> Task:
             value=lambda mu: curriculum.obstacle_height(mu, obstacle_height),
         ),
         params=params,
-        reward=reward,
+        reward=functools.partial(reward, weights=weights),
         terminated=terminated,
         init_memory=init_memory,
         update_memory=update_memory,

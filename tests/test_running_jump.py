@@ -76,7 +76,7 @@ def test_obstacle_height_follows_mu(mu, height):
 
 
 def test_target_height_is_an_option():
-    assert task_options("running_jump") == {"obstacle_height": 0.40}
+    assert task_options("running_jump") == {"obstacle_height": 0.40, "touch_cost": RJ.TOUCH_COST}
     task = get_task("running_jump", {"obstacle_height": 0.5})
     assert float(task.params(jnp.float32(1.0)).obstacle_height) == pytest.approx(0.5)
     assert "0.5 m" in task.description
@@ -133,6 +133,20 @@ def test_only_the_first_contact_with_the_obstacle_costs_the_touch():
     assert first(robot(contacts=[0]), touched=True) == 0.0  # later contacts: per step only
     feet_down = range(len(RJ.OBSTACLE_PAIRS), N_CONTACTS)
     assert first(robot(contacts=feet_down)) == 0.0
+
+
+def test_the_touch_cost_is_an_option():
+    def first(task, r):
+        p, m = task.params(jnp.float32(1.0)), task.init_memory()
+        _, terms = task.reward(r, jnp.zeros(12), jnp.zeros(12), p, m)
+        return float(terms.get("obstacle_first_contact", 0.0))  # a zero weight logs no term
+
+    touch = robot(contacts=[1])  # a front foot on the obstacle
+    assert first(get_task("running_jump", {"touch_cost": 1.0}), touch) == pytest.approx(-1.0)
+    assert first(get_task("running_jump", {"touch_cost": 0.0}), touch) == 0.0
+    assert parts(touch)["obstacle_contact"] == pytest.approx(-10.0 * DT)  # per step: kept
+    with pytest.raises(ValueError, match="touch_cost must be in"):
+        get_task("running_jump", {"touch_cost": -1.0})
 
 
 def test_standing_upright_pays_only_once_past_the_obstacle():
