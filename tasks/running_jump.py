@@ -52,7 +52,7 @@ HOLD_STEPS = 100  # 1 s on the feet after landing
 # (benchmarks/results/skills_cpu_probes.json). A fall also forfeits the rest of the
 # episode's forward-velocity reward, so it stays the worse outcome.
 TERMINATION_PENALTY = 2.0
-TOUCH_COST = 3.0  # the first robot-obstacle contact of an episode (see WEIGHTS)
+TOUCH_COST = 1.0  # the first robot-obstacle contact of an episode (see WEIGHTS)
 
 # the pairs of assets/scene_obstacle.xml the task reads, in this order
 OBSTACLE_PAIRS = GO1.pairs_with("obstacle")  # trunk, 4 feet, 4 calves
@@ -68,9 +68,14 @@ WEIGHTS = {
     # same: in the pooled 15-min H200 run (fe1c145) the policy's mode touched the obstacle
     # in 100 % of the in-training evaluations from mu 0.2 on (return ~5.8, never a fall)
     # while its samples cleared about half the time, and the threshold rule advanced on
-    # those touching returns. The first contact now costs TOUCH_COST once: a touched run
-    # earns ~3 less than a clean one, still more than standing still (~0), so the cheapest
-    # escape from a hard obstacle stays running at it, not stopping.
+    # those touching returns. The first contact now costs TOUCH_COST once, so a touched run
+    # earns less than a clean one. At 3, CPU resumes of a touching 256-env checkpoint
+    # (mu 0.18) stopped running within 30-60 iterations, twice: the cost comes in one step
+    # at the obstacle, and with discount 0.99 (a ~1 s horizon) it outweighs the ~2 of
+    # discounted forward reward a runner gives up by slowing down before it, although a
+    # whole touched run still paid more than standing still. At 1 the same resume ran on
+    # for 150 iterations and cleared more than without the cost (0.21-0.26 against
+    # 0.12-0.20 of episodes; skills_cpu_probes.json, touch_cost). Untested on a GPU.
     "obstacle_first_contact": -TOUCH_COST / CONTROL_DT,
     # Not among the paper's terms. Without it, a 15-min H200 run (96f43e2) cleared 0.27 m
     # in 55-75 % of its episodes but landed in 1-11 %: past the obstacle the trunk was
@@ -86,7 +91,7 @@ WEIGHTS = {
 # deviation, earns ~6, and landing level adds up to ~1.8 (the ~1.8 s after passing).
 # 6.0 asked for that clean jump and most of the level landing before the obstacle grows
 # (the sloppy landings above earn ~0.5 of it), out of reach of a policy that stops at the
-# obstacle or runs into it (contact costs 0.1 a step, and now the first contact 3). The
+# obstacle or runs into it (contact costs 0.1 a step, and now the first contact 1). The
 # step of 0.02 raises the obstacle by 9 mm (0.45 m over 50 advances): a policy that clears
 # one height clears the next with the same motion, scaled slightly.
 # Measured (15-min H200 run, commit 896988d, episode-weighted over stretches of ~400
@@ -99,9 +104,10 @@ WEIGHTS = {
 # obstacle reached 0.274 m at 12.6 min with 50-64 % of the episodes succeeding, then the
 # policy collapsed to standing still as at 0.32 m before: the pooled rule did not prevent
 # it, so the collapse is not (only) the curriculum outrunning the policy (skills.json).
-# Since the first contact costs TOUCH_COST, a touched run that stays on its feet earns
-# ~3 where a clean one earns ~6.5: 5.5 is then passed at ~70 % clean clearances (about
-# the share the pooled 5.5 run had at ~55 %, with touches almost free), untested on a GPU.
+# Since the first contact costs TOUCH_COST (1), a touched run that stays on its feet earns
+# ~4.7 (the ~5.7 the touching mode returned there, less 1) where a clean one earns ~6.1
+# (the survivors above): 5.5 is then passed at ~57 % clean clearances or more, where the
+# 0.1 a step alone let touching runs pass it; untested on a GPU.
 THRESHOLD = 5.5
 STEP = 0.02
 

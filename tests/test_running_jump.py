@@ -128,8 +128,8 @@ def test_only_the_first_contact_with_the_obstacle_costs_the_touch():
         return parts(r, **memory)["obstacle_first_contact"]
 
     assert first(robot()) == 0.0
-    for k in range(len(RJ.OBSTACLE_PAIRS)):  # trunk, any foot, any calf: 3 once
-        assert first(robot(contacts=[k])) == pytest.approx(-3.0)
+    for k in range(len(RJ.OBSTACLE_PAIRS)):  # trunk, any foot, any calf: 1 once
+        assert first(robot(contacts=[k])) == pytest.approx(-1.0)
     assert first(robot(contacts=[0]), touched=True) == 0.0  # later contacts: per step only
     feet_down = range(len(RJ.OBSTACLE_PAIRS), N_CONTACTS)
     assert first(robot(contacts=feet_down)) == 0.0
@@ -142,7 +142,7 @@ def test_the_touch_cost_is_an_option():
         return float(terms.get("obstacle_first_contact", 0.0))  # a zero weight logs no term
 
     touch = robot(contacts=[1])  # a front foot on the obstacle
-    assert first(get_task("running_jump", {"touch_cost": 1.0}), touch) == pytest.approx(-1.0)
+    assert first(get_task("running_jump", {"touch_cost": 2.5}), touch) == pytest.approx(-2.5)
     assert first(get_task("running_jump", {"touch_cost": 0.0}), touch) == 0.0
     assert parts(touch)["obstacle_contact"] == pytest.approx(-10.0 * DT)  # per step: kept
     with pytest.raises(ValueError, match="touch_cost must be in"):
