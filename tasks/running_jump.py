@@ -11,7 +11,8 @@ mu at each reset. The paper's reward terms, sign-free with signed weights below:
   stopping before the obstacle or pushing through it);
 - `obstacle_contact`: 1 while any robot geom (trunk, feet, calves) touches the obstacle;
 - `obstacle_first_contact`: 1 at the step of the episode's first such contact, a one-off
-  cost the size of what a touch forfeits (success needs no contact; see WEIGHTS);
+  cost (`TOUCH_COST`, the `touch_cost` option) that makes a touched run pay less than a
+  clean one (success needs no contact), small enough not to make stopping pay (WEIGHTS);
 - `upright_after_passing`: once the trunk is past the obstacle, how upright it is
   (`posture.uprightness`: 1 level, 1/2 at 20 deg), paid every step: the landing the
   success detector asks for (not one of the paper's terms; see WEIGHTS for why);
@@ -71,11 +72,12 @@ WEIGHTS = {
     # those touching returns. The first contact now costs TOUCH_COST once, so a touched run
     # earns less than a clean one. At 3, CPU resumes of a touching 256-env checkpoint
     # (mu 0.18) stopped running within 30-60 iterations, twice: the cost comes in one step
-    # at the obstacle, and with discount 0.99 (a ~1 s horizon) it outweighs the ~2 of
-    # discounted forward reward a runner gives up by slowing down before it, although a
-    # whole touched run still paid more than standing still. At 1 the same resume ran on
-    # for 150 iterations and cleared more than without the cost (0.21-0.26 against
-    # 0.12-0.20 of episodes; skills_cpu_probes.json, touch_cost). Untested on a GPU.
+    # at the obstacle, and with discount 0.99 (a ~1 s horizon) it outweighs the discounted
+    # forward reward a runner gives up by slowing down before it (an estimate: ~1 at the
+    # probe's 1.7 m/s, ~2 at 3 m/s), although a whole touched run still paid more than
+    # standing still. At 1 the same resume ran on for 150 iterations; over the 30 first,
+    # at the same 0.031 m, its samples cleared 0.26 of the episodes against 0.21 without
+    # the cost (skills_cpu_probes.json, touch_cost). Untested on a GPU.
     "obstacle_first_contact": -TOUCH_COST / CONTROL_DT,
     # Not among the paper's terms. Without it, a 15-min H200 run (96f43e2) cleared 0.27 m
     # in 55-75 % of its episodes but landed in 1-11 %: past the obstacle the trunk was
