@@ -31,6 +31,12 @@ class UsageError(Exception):
 
 
 class _Parser(argparse.ArgumentParser):
+    """One line on bad input, and no abbreviated flags: argparse would read
+    `--entropy-cost 1e-3` as `--entropy-cost-final 1e-3` and train the wrong run."""
+
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **{"allow_abbrev": False, **kwargs})
+
     def error(self, message: str):  # one line instead of usage + message
         raise UsageError(message)
 
@@ -106,6 +112,12 @@ def build_parser() -> argparse.ArgumentParser:
         type=_finite_float,
         dest="desired_kl",
         help="adapt the learning rate to this KL per minibatch (0: fixed rate)",
+    )
+    t.add_argument(
+        "--entropy-cost",
+        type=_finite_float,
+        dest="entropy_cost",
+        help="entropy cost (at mu = 0 with --entropy-cost-final; default 0.01)",
     )
     t.add_argument(
         "--entropy-cost-final",
@@ -284,6 +296,7 @@ def _train_config(args):
         "ppo.num_epochs": args.epochs,
         "ppo.learning_rate": args.learning_rate,
         "ppo.desired_kl": args.desired_kl,
+        "ppo.entropy_cost": args.entropy_cost,
         "ppo.entropy_cost_final": args.entropy_cost_final,
         "ppo.network": args.net,
         "env.obs": args.obs,

@@ -79,6 +79,10 @@ def tiny_run_dir(path, **fields):
         (["locomotion", "--curriculum-retreat", "nan"], "--curriculum-retreat"),
         (["backflip", "--entropy-cost-final", "-1"], "entropy_cost_final must be in [0, 1]"),
         (["backflip", "--entropy-cost-final", "nan"], "--entropy-cost-final"),
+        (["backflip", "--entropy-cost", "-0.1"], "entropy_cost must be >= 0"),
+        # a prefix of a flag is no flag (argparse's default would read it as the flag)
+        (["backflip", "--entropy", "0.1"], "unrecognized arguments: --entropy"),
+        (["backflip", "--learning", "1e-3"], "unrecognized arguments: --learning"),
         (["locomotion", "--filter-cutoff", "8"], "filter cutoff"),
         (["locomotion", "--action-scale", "0"], "action scale must be in (0, 3] rad"),
         (["backflip", "--action-scale", "3.5"], "action scale must be in (0, 3] rad"),
@@ -231,6 +235,17 @@ def test_action_scale_flag_reaches_the_config(flag, scale):
 
     args = build_parser().parse_args(["train", "backflip", "--preset", "tiny", *flag])
     assert _train_config(args).env.action_scale == scale  # None: the task's, set by Run.build
+
+
+def test_entropy_flags_reach_the_config():
+    """`--entropy-cost` sets the fixed cost, `--entropy-cost-final` the one at mu = 1."""
+    from mjx_skills.cli import _train_config, build_parser
+
+    parse = lambda *a: _train_config(build_parser().parse_args(["train", "backflip", *a]))  # noqa: E731
+    config = parse("--entropy-cost", "1e-3")
+    assert (config.ppo.entropy_cost, config.ppo.entropy_cost_final) == (1e-3, None)
+    config = parse("--entropy-cost", "0.02", "--entropy-cost-final", "0.002")
+    assert (config.ppo.entropy_cost, config.ppo.entropy_cost_final) == (0.02, 0.002)
 
 
 def test_flip_preset_reaches_the_config():
