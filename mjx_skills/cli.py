@@ -86,6 +86,7 @@ def _finite_float(text: str) -> float:
 
 # config.PRESETS' names, spelled out so that parsing imports no JAX (test_cli checks they match)
 PRESET_NAMES = ("cpu", "flip", "gpu", "tiny")
+ENTROPY_COST = 0.01  # PPOConfig's default, for the help text (likewise checked)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -117,7 +118,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--entropy-cost",
         type=_finite_float,
         dest="entropy_cost",
-        help="entropy cost (at mu = 0 with --entropy-cost-final; default 0.01)",
+        help=f"entropy cost (at mu = 0 with --entropy-cost-final; default {ENTROPY_COST:g})",
     )
     t.add_argument(
         "--entropy-cost-final",

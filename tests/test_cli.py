@@ -268,6 +268,13 @@ def test_preset_names_match_the_presets():
     assert set(PRESET_NAMES) == set(PRESETS)
 
 
+def test_the_help_names_ppos_entropy_cost():
+    from mjx_skills.cli import ENTROPY_COST
+    from mjx_skills.ppo import PPOConfig
+
+    assert ENTROPY_COST == PPOConfig().entropy_cost
+
+
 def test_task_options_reach_the_saved_config(in_tmp):
     from mjx_skills.config import PRESETS, TrainConfig, override
 
