@@ -3,9 +3,11 @@
 
   The obstacle is a mocap body, so its pose is per-env data (mjx.Data.mocap_pos) that
   the task sets from mu at each reset, inside jit, without rebuilding the model. It is a
-  tall box (1 m high, 4 m wide, 0.2 m deep) that the task lowers so that its top sits at
-  the obstacle height: below the floor at mu = 0, no obstacle at all. Too wide to go
-  around in an episode. Its front face is 1.5 m ahead of the robot's start.
+  tall, thin box, a hurdle (1 m high, 4 m wide, 5 cm deep), that the task lowers so that
+  its top sits at the obstacle height: below the floor at mu = 0, no obstacle at all. Too
+  wide to go around in an episode. Its front face is 1.575 m ahead of the robot's start.
+  Thin, so that a foot cannot land on its top and stride over: see OBSTACLE_HALF_SIZE in
+  tasks/running_jump.py.
 
   Contacts, all explicit pairs: feet and trunk with the floor (as in scene_flat.xml), and
   trunk, feet and calves with the obstacle (the thighs run between the trunk and the
@@ -38,7 +40,7 @@
     <light name="sun" pos="0 0 1.5" dir="0 0 -1" directional="true"/>
     <geom name="floor" type="plane" size="0 0 0.05" material="groundplane" contype="0" conaffinity="0"/>
     <body name="obstacle" mocap="true" pos="1.6 0 -0.55">
-      <geom name="obstacle" type="box" size="0.1 2.0 0.5" material="obstacle" contype="0" conaffinity="0"/>
+      <geom name="obstacle" type="box" size="0.025 2.0 0.5" material="obstacle" contype="0" conaffinity="0"/>
     </body>
   </worldbody>
 

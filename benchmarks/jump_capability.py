@@ -11,8 +11,8 @@ reach, low-pass filter, PD actuators, torque limits), and reports the best heigh
 - `lowest_point`: the robot's lowest point (the lowest of the feet spheres' bottoms, the
   knees and the trunk box's corners), the height a whole body clears at once.
 Both count only while the trunk is within 45 deg of level (a robot on its back holds its
-feet high). The whole body need not clear at once (a bound over a 0.2 m deep obstacle can
-pass the front legs, then the hind ones), so `lowest_point` is a sufficient height, not a
+feet high). The whole body need not clear at once (a bound over the obstacle can pass the
+front legs, then the hind ones), so `lowest_point` is a sufficient height, not a
 necessary one; `trunk` is the other side: the trunk centre must pass the obstacle's top by
 about the box's half height plus the tucked legs.
 

@@ -38,8 +38,16 @@ from mjx_skills.spline import ClampedSpline
 from mjx_skills.task import CONTROL_DT, CurriculumSpec, Task, weighted_reward
 
 EPISODE_LENGTH = 300  # 3 s: 1.5 m of run-up, the jump, and 1 s on the feet after it
-OBSTACLE_X = 1.6  # m: the obstacle's centre (its front face is 1.5 m ahead of the start)
-OBSTACLE_HALF_SIZE = (0.1, 2.0, 0.5)  # the box of scene_obstacle.xml: 0.2 m deep, 4 m wide
+OBSTACLE_X = 1.6  # m: the obstacle's centre (its front face is 1.575 m ahead of the start)
+# The box of scene_obstacle.xml: a hurdle, 5 cm deep, 4 m wide. It was 0.2 m deep: at low
+# heights, a foot put on its top counted as a touch, and the policy's mode, which plays
+# nearly the same episode every time, touched it in every evaluation while its samples
+# cleared (skills_cpu_probes.json, running_jump_entropy_cost_from_scratch). Resumed at the
+# same checkpoint, the hurdle halved the touched episodes (39 % against 76 %) and more
+# than doubled the successes (49 % against 21 %; running_jump_obstacle_depth). MJX's
+# contacts with it are right where MuJoCo C's capsule-box test misses a calf that passes
+# through a thin box (benchmarks/results/contact_check.json).
+OBSTACLE_HALF_SIZE = (0.025, 2.0, 0.5)
 RUN_HEIGHT = 0.28  # m: the trunk's height when running (the home pose's)
 JUMP_CLEARANCE = 0.25  # m: trunk centre above the obstacle's top at the peak (legs tucked)
 KNOTS_X = (-0.9, -0.45, 0.0, 0.45, 0.9)  # m from the obstacle's centre

@@ -235,22 +235,64 @@ def step(env):
     return jax.jit(env.step)
 
 
-@pytest.mark.parametrize("mu, x", [(1.0, 1.40), (0.0, 1.40), (1.0, 0.0)])
-def test_env_reports_the_contacts_mujoco_c_finds(env, step, mu, x):
+def placed(env, mu: float, x: float):
+    """A reset state at mu with the trunk moved to forward position x (m), at rest."""
     state = jax.jit(env.reset)(jax.random.PRNGKey(0), jnp.float32(mu))
+    qpos = state.physics.qpos.at[0].set(x)
+    return state.replace(physics=state.physics.replace(qpos=qpos))
+
+
+# The hurdle's faces are at x = 1.575 and 1.625 m. With the trunk at 1.40 the front feet
+# and calves are in it, at 1.62 the trunk alone; at 1.48-1.52 the front calves pass
+# through it, which MuJoCo C's capsule-box test misses (next test).
+ON_OBSTACLE = {1.40: {"FR_foot", "FL_foot", "FR_calf", "FL_calf"}, 1.62: {"trunk"}}
+
+
+@pytest.mark.parametrize("mu, x", [(1.0, 1.40), (1.0, 1.62), (0.0, 1.40), (1.0, 0.0)])
+def test_env_reports_the_contacts_mujoco_c_finds(env, step, mu, x):
+    state = placed(env, mu, x)
     top = float(state.physics.mocap_pos[0, 2]) + RJ.OBSTACLE_HALF_SIZE[2]
     assert top == pytest.approx(float(RJ.TASK.curriculum.value(mu)), abs=1e-6)
-    qpos = state.physics.qpos.at[0].set(x)  # at x = 1.40 the front of the robot is in the box
-    state = state.replace(physics=state.physics.replace(qpos=qpos))
     ctrl = jnp.asarray(env.index.home_ctrl)  # zero action from rest: the home targets
     got = env_touching_pairs(env, state.physics, ctrl)
     p = state.physics
-    assert got == c_touching_pairs(env, qpos, ctrl, p.mocap_pos, p.mocap_quat)
+    assert got == c_touching_pairs(env, p.qpos, ctrl, p.mocap_pos, p.mocap_quat)
     _, out = step(state, jnp.zeros(12), jnp.float32(mu))
-    on_obstacle = {n for n in got if n.endswith("_obstacle")}
-    if mu == 1.0 and x > 1.0:
-        assert {"trunk_obstacle", "FR_foot_obstacle", "FL_foot_obstacle"} <= on_obstacle
-        assert float(out.terms["obstacle_contact"]) == pytest.approx(-10.0 * DT)
-    else:
-        assert on_obstacle == set() and set(RJ.FOOT_FLOOR_PAIRS) <= got
-        assert float(out.terms["obstacle_contact"]) == 0.0
+    on_obstacle = {n.removesuffix("_obstacle") for n in got if n.endswith("_obstacle")}
+    expected = ON_OBSTACLE.get(x, set()) if mu == 1.0 else set()
+    assert on_obstacle == expected
+    assert float(out.terms["obstacle_contact"]) == pytest.approx(-10.0 * DT * bool(expected))
+    if not expected:
+        assert set(RJ.FOOT_FLOOR_PAIRS) <= got
+
+
+def calf_depth_in_obstacle(env, qpos, mocap_pos, calf: str) -> float:
+    """How deep (m) the calf capsule reaches into the obstacle box, from the geometry
+    alone: the box's signed distance at 2001 points along the capsule's segment, less
+    its radius (negative: penetrating)."""
+    import mujoco
+
+    m = env.mj_model
+    d = mujoco.MjData(m)
+    d.qpos[:], d.mocap_pos[:] = np.asarray(qpos), np.asarray(mocap_pos)
+    mujoco.mj_kinematics(m, d)
+    g, box = m.geom(calf), m.geom("obstacle")
+    axis = d.geom_xmat[g.id].reshape(3, 3)[:, 2] * g.size[1]
+    s = np.linspace(-1.0, 1.0, 2001)[:, None]
+    points = d.geom_xpos[g.id] + s * axis - d.geom_xpos[box.id]  # the box is not rotated
+    q = np.abs(points) - box.size
+    sdf = np.linalg.norm(np.maximum(q, 0.0), axis=1) + np.minimum(q.max(axis=1), 0.0)
+    return float(sdf.min() - g.size[0])
+
+
+def test_env_finds_the_calves_passing_through_the_hurdle_where_mujoco_c_does_not(env):
+    """MuJoCo C's capsule-box test misses a capsule that passes through a thin box
+    (benchmarks/contact_check.py: 77 of 1012 penetrating poses, up to 4 cm deep); MJX's
+    finds it, and the geometry says MJX is right."""
+    p = placed(env, 1.0, 1.50).physics
+    ctrl = jnp.asarray(env.index.home_ctrl)
+    got = env_touching_pairs(env, p, ctrl)
+    missed = got - c_touching_pairs(env, p.qpos, ctrl, p.mocap_pos, p.mocap_quat)
+    assert missed == {"FR_calf_obstacle", "FL_calf_obstacle"}
+    for calf in ("FR_calf", "FL_calf"):
+        assert calf_depth_in_obstacle(env, p.qpos, p.mocap_pos, calf) < -0.01
