@@ -38,7 +38,7 @@ PROBE_XML = """
   <option gravity="0 0 0"/>
   <worldbody>
     <body name="obstacle" mocap="true" pos="0 0 {centre}">
-      <geom name="obstacle" type="box" size="{hd} 2.0 0.5" contype="0" conaffinity="0"/>
+      <geom name="obstacle" type="box" size="{half}" contype="0" conaffinity="0"/>
     </body>
     <body name="probe"><freejoint/>
       <geom name="probe" type="{kind}" size="{size}" contype="0" conaffinity="0"/>
@@ -48,16 +48,20 @@ PROBE_XML = """
 </mujoco>"""
 
 
-def robot_shapes() -> dict[str, tuple[str, np.ndarray]]:
-    """Each shape's MJCF type and size, read from the robot's compiled model."""
+def scene_sizes() -> tuple[dict[str, tuple[str, np.ndarray]], np.ndarray]:
+    """From the compiled running-jump scene: each robot shape's MJCF type and size, and
+    the obstacle box's half sizes (its depth is what the check varies)."""
     m = mujoco.MjModel.from_xml_path(str(ASSETS / "scene_obstacle.xml"))
-    kinds = {mujoco.mjtGeom.mjGEOM_CAPSULE: "capsule", mujoco.mjtGeom.mjGEOM_SPHERE: "sphere"}
-    kinds[mujoco.mjtGeom.mjGEOM_BOX] = "box"
-    out = {}
+    shapes = {}
     for name, geom in SHAPES.items():
         g = m.geom(geom)
-        out[name] = (kinds[int(g.type[0])], np.asarray(g.size))
-    return out
+        shapes[name] = (mujoco.mjtGeom(int(g.type[0])).name[7:].lower(), np.asarray(g.size))
+    return shapes, np.asarray(m.geom("obstacle").size)
+
+
+def mjcf(values) -> str:
+    """Numbers as an MJCF attribute value."""
+    return " ".join(f"{x:g}" for x in values)
 
 
 def box_sdf(p: np.ndarray, half: np.ndarray) -> np.ndarray:
@@ -105,10 +109,17 @@ def exact_depth(kind: str, size: np.ndarray, pos: np.ndarray, rot: np.ndarray, h
     return box_box_depth(pos, rot, size, half)
 
 
-def check(kind: str, size: np.ndarray, half_depth: float, poses: int, seed: int) -> dict:
-    """The three verdicts on `poses` random poses of one shape about the box's top edge."""
-    mjcf_size = " ".join(f"{s:g}" for s in (size[:2] if kind == "capsule" else size))
-    xml = PROBE_XML.format(centre=TOP - 0.5, hd=half_depth, kind=kind, size=mjcf_size)
+def check(kind: str, size: np.ndarray, half: np.ndarray, poses: int, seed: int) -> dict:
+    """The three verdicts on `poses` random poses of one shape about the top edge of a
+    box with half sizes `half`."""
+    centre = np.array([0.0, 0.0, TOP - half[2]])
+    xml = PROBE_XML.format(
+        centre=f"{centre[2]:g}",
+        half=mjcf(half),
+        kind=kind,
+        size=mjcf(size[:2] if kind == "capsule" else size),
+    )
+    half_depth = float(half[0])
     m = mujoco.MjModel.from_xml_string(xml)
     rng = np.random.default_rng(seed)
     bound = {"sphere": size[0], "capsule": size[0] + size[1]}.get(kind, np.linalg.norm(size))
@@ -123,7 +134,6 @@ def check(kind: str, size: np.ndarray, half_depth: float, poses: int, seed: int)
     )
     quat = rng.normal(size=(poses, 4))
     quat /= np.linalg.norm(quat, axis=1, keepdims=True)
-    half = np.array([half_depth, 2.0, 0.5])
 
     d = mujoco.MjData(m)
     c_depth, truth = np.full(poses, np.inf), np.empty(poses)
@@ -133,7 +143,7 @@ def check(kind: str, size: np.ndarray, half_depth: float, poses: int, seed: int)
         if d.ncon:
             c_depth[i] = d.contact.dist[: d.ncon].min()
         rot = d.geom_xmat[1].reshape(3, 3)
-        truth[i] = exact_depth(kind, size, pos[i] - np.array([0.0, 0.0, TOP - 0.5]), rot, half)
+        truth[i] = exact_depth(kind, size, pos[i] - centre, rot, half)
 
     mx = mjx.put_model(m)
 
@@ -170,10 +180,12 @@ def main() -> None:
     ap.add_argument("--out", default="benchmarks/results/contact_check.json")
     args = ap.parse_args()
     rows = []
-    for name, (kind, size) in robot_shapes().items():
+    shapes, obstacle_half = scene_sizes()
+    for name, (kind, size) in shapes.items():
         for hd in args.half_depths:
             row = {"shape": name, "geom": SHAPES[name], "type": kind, "half_depth_m": hd}
-            row |= check(kind, size, hd, args.poses, args.seed)
+            half = np.array([hd, *obstacle_half[1:]])
+            row |= check(kind, size, half, args.poses, args.seed)
             rows.append(row)
             print(json.dumps(row))
     out = {
