@@ -1,0 +1,95 @@
+"""How deep do the feet sink into the floor, and would a stiffer floor contact help?
+
+The running jump's obstacle starts below the floor, yet CPU probes saw it touched while
+its top was still 1.4-2.3 cm under the floor (skills_cpu_probes.json): the soft contact
+lets a landing foot sink that far. This script drops the robot (home pose, home control,
+MuJoCo C on the running-jump scene) from a few heights and with a downward speed, and
+records the deepest foot-floor penetration, how still the trunk is over the last 0.5 s
+and where it ends, for the scene's foot-floor solref time constant and stiffer ones.
+MuJoCo's rule of thumb asks for a time constant of at least two timesteps (2 x 2.5 ms).
+CPU, seconds; writes benchmarks/results/floor_sink.json.
+
+    python benchmarks/floor_sink.py [--time-constants 0.01 0.005]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import pathlib
+
+import mujoco
+import numpy as np
+
+ASSETS = pathlib.Path(__file__).resolve().parents[1] / "assets"
+FEET = ("FR_foot", "FL_foot", "RR_foot", "RL_foot")
+DROPS = ((0.0, 0.0), (0.1, 0.0), (0.3, 0.0), (0.0, -3.0))  # (extra height m, z speed m/s)
+SECONDS = 2.0
+
+
+def scene(time_constant: float | None) -> tuple[mujoco.MjModel, float]:
+    """The running-jump scene with the foot-floor pairs' solref set to (time_constant, 1),
+    or as shipped for None; and the time constant it has."""
+    m = mujoco.MjModel.from_xml_path(str(ASSETS / "scene_obstacle.xml"))
+    pairs = [m.pair(f"{foot}_floor").id for foot in FEET]
+    if time_constant is not None:
+        m.pair_solref[pairs] = (time_constant, 1.0)
+    return m, float(m.pair_solref[pairs[0], 0])
+
+
+def drop(m: mujoco.MjModel, height: float, speed: float) -> dict[str, float]:
+    """Deepest foot-floor penetration (mm), the trunk's height range (mm) in the last
+    0.5 s and its final height (m: about 0.06 when the robot ends lying down), after a
+    drop from the home pose raised by `height` at vertical `speed`."""
+    d = mujoco.MjData(m)
+    mujoco.mj_resetDataKeyframe(m, d, m.key("home").id)
+    d.qpos[2] += height
+    d.qvel[2] = speed
+    feet = {m.geom(f).id for f in FEET}
+    deepest, heights = 0.0, []
+    for _ in range(int(SECONDS / m.opt.timestep)):
+        mujoco.mj_step(m, d)
+        for c in d.contact[: d.ncon]:
+            if c.geom1 in feet or c.geom2 in feet:
+                deepest = min(deepest, float(c.dist))
+        heights.append(float(d.qpos[2]))
+    tail = heights[-int(0.5 / m.opt.timestep) :]
+    return {
+        "deepest_mm": round(-1e3 * deepest, 2),
+        "still_range_mm": round(1e3 * float(np.ptp(tail)), 2),
+        "trunk_end_m": round(heights[-1], 3),
+    }
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument(
+        "--time-constants",
+        type=float,
+        nargs="+",
+        default=[0.01, 0.005],
+        help="stiffer foot-floor solref time constants (s) to try beside the scene's",
+    )
+    parser.add_argument(
+        "--out", default=str(pathlib.Path(__file__).parent / "results" / "floor_sink.json")
+    )
+    args = parser.parse_args()
+    rows = []
+    for choice in [None, *args.time_constants]:
+        m, tc = scene(choice)
+        for height, speed in DROPS:
+            row = {
+                "time_constant_s": tc,
+                "drop_m": height,
+                "speed_m_s": speed,
+                **drop(m, height, speed),
+            }
+            print(row)
+            rows.append(row)
+    pathlib.Path(args.out).write_text(
+        json.dumps({"scene": "scene_obstacle.xml", "rows": rows}, indent=2) + "\n"
+    )
+
+
+if __name__ == "__main__":
+    main()
