@@ -3,11 +3,11 @@
 The running jump's obstacle starts below the floor, yet CPU probes saw it touched while
 its top was still 1.4-2.3 cm under the floor (skills_cpu_probes.json): the soft contact
 lets a landing foot sink that far. This script drops the robot (home pose, home control,
-MuJoCo C on the running-jump scene) from a few heights and with a downward speed, and
+on the running-jump scene, in MuJoCo C and in MJX) from a few heights and with a downward speed, and
 records the deepest foot-floor penetration, how still the trunk is over the last 0.5 s
 and where it ends, for the scene's foot-floor solref time constant and stiffer ones.
 MuJoCo's rule of thumb asks for a time constant of at least two timesteps (2 x 2.5 ms).
-CPU, seconds; writes benchmarks/results/floor_sink.json.
+CPU, a few minutes (MJX compiles each drop); writes benchmarks/results/floor_sink.json.
 
     python benchmarks/floor_sink.py [--time-constants 0.01 0.005]
 """
@@ -18,8 +18,11 @@ import argparse
 import json
 import pathlib
 
+import jax
+import jax.numpy as jnp
 import mujoco
 import numpy as np
+from mujoco import mjx
 
 ASSETS = pathlib.Path(__file__).resolve().parents[1] / "assets"
 FEET = ("FR_foot", "FL_foot", "RR_foot", "RL_foot")
@@ -61,6 +64,31 @@ def drop(m: mujoco.MjModel, height: float, speed: float) -> dict[str, float]:
     }
 
 
+def drop_mjx(m: mujoco.MjModel, height: float, speed: float) -> dict[str, float]:
+    """The same drop in MJX (impl=jax), which trains the policies: its deepest foot-floor
+    penetration (mm) and the trunk's final height (m)."""
+    d = mujoco.MjData(m)
+    mujoco.mj_resetDataKeyframe(m, d, m.key("home").id)
+    d.qpos[2] += height
+    d.qvel[2] = speed
+    mx = mjx.put_model(m)
+    feet = jnp.asarray([m.geom(f).id for f in FEET])
+    floor = m.geom("floor").id
+
+    def step(data: mjx.Data, _: None) -> tuple[mjx.Data, jax.Array]:
+        data = mjx.step(mx, data)
+        contact = data._impl.contact
+        on_floor = (contact.geom[:, 0] == floor) & jnp.isin(contact.geom[:, 1], feet)
+        return data, jnp.min(jnp.where(on_floor, contact.dist, 0.0))
+
+    steps = int(SECONDS / m.opt.timestep)
+    data, dists = jax.jit(lambda x: jax.lax.scan(step, x, None, steps))(mjx.put_data(m, d))
+    return {
+        "mjx_deepest_mm": round(-1e3 * float(jnp.min(dists)), 2),
+        "mjx_trunk_end_m": round(float(data.qpos[2]), 3),
+    }
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument(
@@ -83,6 +111,7 @@ def main() -> None:
                 "drop_m": height,
                 "speed_m_s": speed,
                 **drop(m, height, speed),
+                **drop_mjx(m, height, speed),
             }
             print(row)
             rows.append(row)
