@@ -3,8 +3,8 @@
 The running jump's obstacle starts below the floor, yet CPU probes saw it touched while
 its top was still 1.4-2.3 cm under the floor (skills_cpu_probes.json): the soft contact
 lets a landing foot sink that far. This script drops the robot (home pose, home control,
-on the running-jump scene, in MuJoCo C and in MJX) from a few heights and with a downward speed, and
-records the deepest foot-floor penetration, how still the trunk is over the last 0.5 s
+the running-jump scene, in MuJoCo C and in MJX) from a few heights and with a downward
+speed, and records the deepest foot-floor penetration, how still the trunk is over the last 0.5 s
 and where it ends, for the scene's foot-floor solref time constant and stiffer ones.
 MuJoCo's rule of thumb asks for a time constant of at least two timesteps (2 x 2.5 ms).
 CPU, a few minutes (MJX compiles each drop); writes benchmarks/results/floor_sink.json.
