@@ -28,7 +28,8 @@ import mujoco
 import numpy as np
 from mujoco import mjx
 
-ASSETS = pathlib.Path(__file__).resolve().parents[1] / "assets"
+from mjx_skills.env import load_model
+
 TOP = 0.3  # m, the box's top (any height: the box is 1 m tall, the shapes are small)
 TOLERANCE = 2e-3  # m: closer calls than this are not counted either way
 SHAPES = {"calf": "FR_calf", "foot": "FR_foot", "trunk": "trunk"}  # geoms of the robot
@@ -51,7 +52,7 @@ PROBE_XML = """
 def scene_sizes() -> tuple[dict[str, tuple[str, np.ndarray]], np.ndarray]:
     """From the compiled running-jump scene: each robot shape's MJCF type and size, and
     the obstacle box's half sizes (its depth is what the check varies)."""
-    m = mujoco.MjModel.from_xml_path(str(ASSETS / "scene_obstacle.xml"))
+    m = load_model("scene_obstacle.xml")
     shapes = {}
     for name, geom in SHAPES.items():
         g = m.geom(geom)

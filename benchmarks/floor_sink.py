@@ -25,7 +25,8 @@ import mujoco
 import numpy as np
 from mujoco import mjx
 
-ASSETS = pathlib.Path(__file__).resolve().parents[1] / "assets"
+from mjx_skills.env import load_model
+
 FEET = ("FR_foot", "FL_foot", "RR_foot", "RL_foot")
 DROPS = ((0.0, 0.0), (0.1, 0.0), (0.3, 0.0), (0.0, -3.0))  # (extra height m, z speed m/s)
 SECONDS = 2.0
@@ -34,7 +35,7 @@ SECONDS = 2.0
 def scene(time_constant: float | None) -> tuple[mujoco.MjModel, float]:
     """The running-jump scene with the foot-floor pairs' solref set to (time_constant, 1),
     or as shipped for None; and the time constant it has."""
-    m = mujoco.MjModel.from_xml_path(str(ASSETS / "scene_obstacle.xml"))
+    m = load_model("scene_obstacle.xml")
     pairs = [m.pair(f"{foot}_floor").id for foot in FEET]
     if time_constant is not None:
         m.pair_solref[pairs] = (time_constant, 1.0)
