@@ -7,11 +7,13 @@
 # (benchmarks/throughput.py; results/throughput.json) and then MuJoCo Playground's Go1
 # joystick as the peer (../shared/bench/anchor_go1.py, outside the checkout: copy it to
 # .bench/ and carry that; it runs where the playground wheel is installed;
-# results/anchor_go1.json).
+# results/anchor_go1.json). With `breakdown` first, time each phase of a PPO iteration
+# instead (benchmarks/breakdown.py; results/breakdown.json).
 #
 # One call:   bash benchmarks/gpu_skills.sh TASK[=MINUTES]... [skills.py flags]
 #             bash benchmarks/gpu_skills.sh fig7 [fig7.py flags]
 #             bash benchmarks/gpu_skills.sh perf [throughput.py flags, e.g. --grid --impls jax,warp]
+#             bash benchmarks/gpu_skills.sh breakdown [breakdown.py flags, e.g. --tasks running_jump]
 # Longer than one call (the device's 10-minute limit), on a machine kept warm:
 #   bash benchmarks/gpu_skills.sh --start TASK...   # install, launch detached, return
 #   bash benchmarks/gpu_skills.sh --wait SECONDS    # follow the logs; collect once all done
@@ -78,6 +80,9 @@ train() {  # run from outside the repo: the checkout's mjx_skills/ would shadow 
       python3 "$repo/benchmarks/peer.py" "$dir/results/throughput.json" \
         "$dir/results/anchor_go1.json" || true
     fi
+  elif [ "${1:-}" = breakdown ]; then
+    shift
+    (cd /tmp && python3 "$repo/benchmarks/breakdown.py" "$@" --out "$dir/results/breakdown.json")
   elif [ "${1:-}" = fig7 ]; then
     shift
     (cd /tmp && python3 "$repo/benchmarks/fig7.py" "$@" --sweep-dir "$dir/runs/fig7" \

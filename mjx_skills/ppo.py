@@ -347,6 +347,20 @@ def sgd(loss_fn, optimizer, params, opt_state, normalizer, data, key, cfg: PPOCo
     return params, opt_state, jax.tree.map(jnp.mean, metrics)
 
 
+def make_loss_fn(networks, cfg: PPOConfig):
+    """brax's clipped PPO loss with this config's discount, GAE and clipping; the entropy
+    cost is left as a keyword (it may follow mu, `entropy_cost_at`)."""
+    return functools.partial(
+        ppo_losses.compute_ppo_loss,
+        ppo_network=networks,
+        discounting=cfg.discount,
+        reward_scaling=cfg.reward_scaling,
+        gae_lambda=cfg.gae_lambda,
+        clipping_epsilon=cfg.clipping_epsilon,
+        normalize_advantage=True,
+    )
+
+
 def entropy_cost_at(cfg: PPOConfig, mu: jax.Array) -> float | jax.Array:
     """The entropy cost at curriculum value mu (its mean over envs, if per env)."""
     if cfg.entropy_cost_final is None:
@@ -367,15 +381,7 @@ def make_iteration(
     Each curriculum decision pools `curriculum_min_episodes` finished episodes (all devices)
     and, below `curriculum_retreat` (None: never), steps mu down."""
     make_policy = ppo_networks.make_inference_fn(networks)
-    loss_fn = functools.partial(
-        ppo_losses.compute_ppo_loss,
-        ppo_network=networks,
-        discounting=cfg.discount,
-        reward_scaling=cfg.reward_scaling,
-        gae_lambda=cfg.gae_lambda,
-        clipping_epsilon=cfg.clipping_epsilon,
-        normalize_advantage=True,
-    )
+    loss_fn = make_loss_fn(networks, cfg)
     local_envs = cfg.num_envs // mesh.size
 
     def iteration(ts: TrainState) -> tuple[TrainState, dict]:
