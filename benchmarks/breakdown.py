@@ -5,19 +5,24 @@
         [--out FILE.json]
 
 For each task and size, each phase is its own jitted function on the batch `mjx-skills
-train` builds (the GPU preset at that size, with any --set fields), timed as the median of
---repeats calls after a compiling one:
-    physics    unroll x substeps steps of the batched `mjx.step` alone (throughput.py's
-               raw ceiling, from the home pose);
-    env        unroll control steps of `env.step_batch` at fixed actions: physics plus the
-               task's observation, reward, termination, resets and action filter;
+train` builds (the GPU preset at that size, with any --set fields), from the state three
+iterations in, timed as the median of --repeats calls after a compiling one. The three
+rollout phases step the same trajectories: env replays the policy's actions (recorded
+once), and physics each of env's steps from the state env stepped it from (so an episode
+that ends and restarts costs the same in both):
+    physics    the action filter and `env.physics_step` (the substeps of `mjx.step` and
+               the task's contact flags) alone;
+    env        `env.step_batch`: physics plus the task's observation, reward, termination,
+               memory and resets;
     rollout    `ppo.rollout`: env plus policy inference and sampling;
-    sgd        the epochs x minibatches of updates on one rollout's data;
+    sgd        the epochs x minibatches of updates on that rollout's data;
     iteration  the whole jitted iteration (rollout, normaliser, curriculum, sgd, metrics);
     loop       the iteration plus the host fetch of its metrics, as train.py runs it.
 The differences name the overheads beyond physics (issue 6): env - physics is the task
 code, rollout - env the policy, iteration - rollout - sgd the rest inside the iteration
 (normaliser, curriculum, metric reductions), loop - iteration the host round trip.
+`raw_physics_steps_per_s` is throughput.py's ceiling of the same scene and size (batched
+`mjx.step` from the home pose), for reference: a different trajectory, so not a phase.
 --trace DIR also writes a jax.profiler trace of three iterations of each configuration
 (TensorBoard's profile plugin or Perfetto read it).
 """
@@ -47,20 +52,23 @@ from mjx_skills.config import PRESETS, override
 from mjx_skills.train import Run
 
 
-def median_ms(call: Callable[[], object], repeats: int) -> float:
-    """Median wall milliseconds of `call()` to a finished result, after one warm-up call
-    (the compile)."""
-    jax.block_until_ready(call())
-    times = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
+def median_ms(calls: dict[str, Callable[[], object]], repeats: int) -> dict[str, float]:
+    """Median wall milliseconds of each call to a finished result, after one warm-up call
+    each (the compile). The calls take turns within each repeat, so a change in the
+    machine's load falls on every phase alike."""
+    for call in calls.values():
         jax.block_until_ready(call())
-        times.append(time.perf_counter() - t0)
-    return 1e3 * statistics.median(times)
+    times = {name: [] for name in calls}
+    for _ in range(repeats):
+        for name, call in calls.items():
+            t0 = time.perf_counter()
+            jax.block_until_ready(call())
+            times[name].append(time.perf_counter() - t0)
+    return {name: 1e3 * statistics.median(t) for name, t in times.items()}
 
 
 def phase_functions(run: Run) -> dict[str, Callable]:
-    """The jitted env, rollout and sgd phases of `run`'s iteration, each from a state."""
+    """The jitted phases of `run`'s iteration, each from a training state."""
     env, cfg = run.env, run.config.ppo
     make_policy = ppo_networks.make_inference_fn(run.networks)
     loss_fn = ppo.make_loss_fn(run.networks, cfg)
@@ -69,14 +77,31 @@ def phase_functions(run: Run) -> dict[str, Callable]:
         return ppo.per_env(ts.curriculum.mu, cfg.num_envs)
 
     @jax.jit
-    def env_phase(ts: ppo.TrainState):
-        action = jnp.zeros((cfg.num_envs, env.action_size))
+    def physics_phase(trajectory):
+        """The physics of each recorded step, from the state the env stepped from."""
+        control = jax.vmap(env.control)
+        step = jax.vmap(functools.partial(env.physics_step, nworld=cfg.num_envs))
+
+        def one(_, step_input):
+            physics, filt, action = step_input
+            _, ctrl = control(filt, action)
+            return None, step(physics, ctrl)
+
+        return jax.lax.scan(one, None, trajectory)[1]
+
+    def env_scan(ts: ppo.TrainState, actions: jax.Array, record: bool):
         mu = mu_of(ts)
 
-        def body(state, _):
-            return env.step_batch(state, action, mu)
+        def body(state, action):
+            before = (state.physics, state.filter, action)
+            state, out = env.step_batch(state, action, mu)
+            return state, before if record else out
 
-        return jax.lax.scan(body, ts.env_state, None, length=cfg.unroll_length)
+        return jax.lax.scan(body, ts.env_state, actions)[1]
+
+    env_phase = jax.jit(functools.partial(env_scan, record=False))
+    # each step's physics state, filter and action: what the physics phase replays
+    record = jax.jit(functools.partial(env_scan, record=True))
 
     @jax.jit
     def rollout_phase(ts: ppo.TrainState, key: jax.Array):
@@ -92,7 +117,13 @@ def phase_functions(run: Run) -> dict[str, Callable]:
     sgd_phase = jax.jit(
         jax.shard_map(sgd, mesh=run.mesh, in_specs=P(), out_specs=P(), check_vma=False)
     )
-    return {"env": env_phase, "rollout": rollout_phase, "sgd": sgd_phase}
+    return {
+        "record": record,
+        "physics": physics_phase,
+        "env": env_phase,
+        "rollout": rollout_phase,
+        "sgd": sgd_phase,
+    }
 
 
 def measure(config, repeats: int, trace: pathlib.Path | None) -> dict:
@@ -111,21 +142,24 @@ def measure(config, repeats: int, trace: pathlib.Path | None) -> dict:
     phases = phase_functions(run)
     key = jax.random.PRNGKey(1)
     _, data, _ = phases["rollout"](state, key)
-    ms = {
-        "physics": 1e3 * physics_steps / raw,
-        "env": median_ms(lambda: phases["env"](state), repeats),
-        "rollout": median_ms(lambda: phases["rollout"](state, key), repeats),
-        "sgd": median_ms(lambda: phases["sgd"](state, data, key), repeats),
-    }
-
-    holder = {"state": state}  # the iteration donates its state: thread it through
+    actions = data.action  # [T, B, nu]: the policy's, replayed by env
+    trajectory = phases["record"](state, actions)  # and the states physics steps from
+    # the iteration donates its state: it runs on its own copy, threaded through
+    holder = {"state": jax.tree.map(jnp.copy, state)}
 
     def iterate(fetch: bool):
         holder["state"], m = run.iteration(holder["state"])
         return jax.device_get(m) if fetch else m
 
-    ms["iteration"] = median_ms(lambda: iterate(False), repeats)
-    ms["loop"] = median_ms(lambda: iterate(True), repeats)
+    calls = {  # the first four read `state` itself, which no iteration donates
+        "physics": lambda: phases["physics"](trajectory),
+        "env": lambda: phases["env"](state, actions),
+        "rollout": lambda: phases["rollout"](state, key),
+        "sgd": lambda: phases["sgd"](state, data, key),
+        "iteration": lambda: iterate(False),
+        "loop": lambda: iterate(True),
+    }
+    ms = median_ms(calls, repeats)
     if trace is not None:
         with jax.profiler.trace(str(trace)):
             for _ in range(3):
@@ -154,6 +188,7 @@ def measure(config, repeats: int, trace: pathlib.Path | None) -> dict:
         "ms_per_iteration": {k: round(v, 2) for k, v in ms.items()},
         "share_of_loop": {k: round(v / loop, 3) for k, v in overheads.items()},
         "train_env_steps_per_s": round(cfg.num_envs * cfg.unroll_length / (loop / 1e3)),
+        "physics_phase_steps_per_s": round(physics_steps / (ms["physics"] / 1e3)),
         "raw_physics_steps_per_s": round(raw),
     }
 

@@ -390,6 +390,10 @@ class Env:
         target = self._home_joints() + self.action_scale * offset
         return jnp.clip(target, self.index.joint_low, self.index.joint_high)
 
+    def control(self, filter_state: jax.Array, action: jax.Array) -> tuple[jax.Array, jax.Array]:
+        """The action's joint targets through the low-pass filter: (new filter state, ctrl)."""
+        return filter_step(self._b, self._a, filter_state, self.joint_targets(action))
+
     # -- API
 
     def reset(self, key: jax.Array, mu: jax.Array) -> EnvState:
@@ -494,7 +498,7 @@ class Env:
         `physics_step` (`step_batch` passes it)."""
         task, idx = self.task, self.index
         action = jnp.clip(action, -1.0, 1.0)
-        filt, ctrl = filter_step(self._b, self._a, state.filter, self.joint_targets(action))
+        filt, ctrl = self.control(state.filter, action)
         p = task.params(state.mu)
         wrench = None if task.assist is None else task.assist(p, state.contacts)
         physics, torque, contacts = self.physics_step(state.physics, ctrl, wrench, nworld)

@@ -280,6 +280,23 @@ def test_joint_targets_default_scale(locomotion_env):
         assert np.all(t >= idx.joint_low) and np.all(t <= idx.joint_high)
 
 
+def test_control_is_the_filtered_joint_targets(locomotion_env):
+    """`control`, what a step sends the motors: at rest on the home targets a zero action
+    holds them, and a full action moves ctrl in one step only the filter's first
+    coefficient of the way to its joint targets (a 5 Hz low-pass at 100 Hz: ~2 %)."""
+    env = locomotion_env
+    b, a = butterworth2(env.config.filter_cutoff_hz, FS)
+    home = env.index.home_qpos[env.index.qpos_joints]
+    rest = filter_rest_state(b, a, jnp.asarray(home, jnp.float32))
+    _, ctrl = env.control(rest, jnp.zeros(12))
+    np.testing.assert_allclose(np.asarray(ctrl), home, atol=1e-6)
+    target = np.asarray(env.joint_targets(jnp.ones(12)))
+    _, ctrl = env.control(rest, jnp.ones(12))
+    share = (np.asarray(ctrl) - home) / (target - home)
+    np.testing.assert_allclose(share, b[0], rtol=1e-3)
+    assert 0.01 < b[0] < 0.05
+
+
 def test_action_scale_is_the_tasks_unless_the_config_sets_it():
     backflip = get_task("backflip")
     assert backflip.action_scale == 0.8 and get_task("barrel_roll").action_scale == 0.5
