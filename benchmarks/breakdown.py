@@ -44,11 +44,12 @@ import jax
 import jax.numpy as jnp
 from brax.training.agents.ppo import networks as ppo_networks
 from jax.sharding import PartitionSpec as P
-from skills import parse_setting  # benchmarks/, this script's folder
-from throughput import raw_physics_steps_per_s
+from skills import add_set_argument  # benchmarks/, this script's folder
+from throughput import _names, _sizes, raw_physics_steps_per_s
 
 from mjx_skills import ppo
 from mjx_skills.config import PRESETS, override
+from mjx_skills.env import IMPLS
 from mjx_skills.train import Run
 
 
@@ -197,28 +198,20 @@ def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--tasks", default="locomotion", help="comma-separated task names")
     p.add_argument("--sizes", default="8192", help="comma-separated env counts")
-    p.add_argument("--impl", default="jax", choices=("jax", "warp"))
-    p.add_argument(
-        "--set",
-        type=parse_setting,
-        action="append",
-        default=[],
-        dest="settings",
-        metavar="NAME=VALUE",
-        help="a config field, e.g. ppo.unroll_length=40",
-    )
+    p.add_argument("--impl", default="jax", choices=IMPLS)
+    add_set_argument(p, "a config field, e.g. ppo.unroll_length=40 (repeatable)")
     p.add_argument("--repeats", type=int, default=10)
     p.add_argument("--trace", type=pathlib.Path, help="write jax.profiler traces under here")
     p.add_argument("--out", type=pathlib.Path, help="JSON file (default: stdout only)")
     a = p.parse_args()
     try:
-        sizes = [int(n) for n in a.sizes.split(",")]
+        sizes = _sizes(a.sizes)
     except ValueError:
         p.error(f"--sizes must be comma-separated integers, got {a.sizes!r}")
-    if min(sizes) < 1 or a.repeats < 1:
+    if not sizes or min(sizes) < 1 or a.repeats < 1:
         p.error("--sizes and --repeats must be >= 1")
     configs = []
-    for task in a.tasks.split(","):
+    for task in _names(a.tasks):
         for n in sizes:
             try:
                 config = override(

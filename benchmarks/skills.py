@@ -66,6 +66,19 @@ def parse_task(spec: str) -> tuple[str, float | None]:
     return task, float(minutes) if minutes else None
 
 
+def add_set_argument(p: argparse.ArgumentParser, help: str) -> None:
+    """`--set NAME=VALUE` (repeatable) into `settings`, a list of (name, value)."""
+    p.add_argument(
+        "--set",
+        type=parse_setting,
+        action="append",
+        default=[],
+        dest="settings",
+        metavar="NAME=VALUE",
+        help=help,
+    )
+
+
 def parse_setting(spec: str) -> tuple[str, object]:
     """`ppo.learning_rate=1e-3` as ("ppo.learning_rate", 0.001): the value as a Python
     literal where it reads as one (numbers, True), else the text ("large")."""
@@ -211,15 +224,7 @@ def main() -> None:
     p.add_argument("--num-envs", type=int, dest="num_envs")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--preset", default="gpu", choices=sorted(PRESETS))
-    p.add_argument(
-        "--set",
-        type=parse_setting,
-        action="append",
-        default=[],
-        dest="settings",
-        metavar="NAME=VALUE",
-        help="a config field for every task, e.g. ppo.num_epochs=8 (repeatable)",
-    )
+    add_set_argument(p, "a config field for every task, e.g. ppo.num_epochs=8 (repeatable)")
     p.add_argument("--episodes", type=int, default=1000)
     p.add_argument("--report-every", type=int, default=25, help="iterations between log lines")
     p.add_argument("--runs-dir", type=pathlib.Path, default=pathlib.Path("runs/skills"))
