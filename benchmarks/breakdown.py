@@ -45,7 +45,7 @@ import jax.numpy as jnp
 from brax.training.agents.ppo import networks as ppo_networks
 from jax.sharding import PartitionSpec as P
 from skills import add_set_argument  # benchmarks/, this script's folder
-from throughput import _names, _sizes, raw_physics_steps_per_s
+from throughput import comma_names, comma_sizes, raw_physics_steps_per_s
 
 from mjx_skills import ppo
 from mjx_skills.config import PRESETS, override
@@ -205,13 +205,13 @@ def main() -> None:
     p.add_argument("--out", type=pathlib.Path, help="JSON file (default: stdout only)")
     a = p.parse_args()
     try:
-        sizes = _sizes(a.sizes)
+        sizes = comma_sizes(a.sizes)
     except ValueError:
         p.error(f"--sizes must be comma-separated integers, got {a.sizes!r}")
     if not sizes or min(sizes) < 1 or a.repeats < 1:
         p.error("--sizes and --repeats must be >= 1")
     configs = []
-    for task in _names(a.tasks):
+    for task in comma_names(a.tasks):
         for n in sizes:
             try:
                 config = override(

@@ -167,20 +167,20 @@ def warp_version() -> str | None:
         return None
 
 
-def _names(text: str) -> list[str]:
-    """A comma-separated flag's items ("" is none)."""
+def comma_names(text: str) -> list[str]:
+    """A comma-separated flag's items ("" is none); breakdown.py parses its flags with it too."""
     return [x for x in text.split(",") if x]
 
 
-def _sizes(text: str) -> list[int]:
-    return [int(x) for x in _names(text)]
+def comma_sizes(text: str) -> list[int]:
+    return [int(x) for x in comma_names(text)]
 
 
 def grid_rows(a: argparse.Namespace) -> list[dict]:
     """Each (task, size, impl) in a fresh process of this script, then the raw-only
     ceilings of --raw-tasks at the --raw-sizes no training row measured."""
     rows = []
-    tasks, impls, trained = _names(a.tasks), _names(a.impls), _sizes(a.sizes)
+    tasks, impls, trained = comma_names(a.tasks), comma_names(a.impls), comma_sizes(a.sizes)
     for task in tasks:
         for impl in impls:
             for n in trained:
@@ -191,8 +191,8 @@ def grid_rows(a: argparse.Namespace) -> list[dict]:
                     row = {"task": task, "impl": impl, "num_envs": n, "error": row["error"]}
                 rows.append(row)
                 print(json.dumps(rows[-1]), flush=True)
-    for task in _names(a.raw_tasks):
-        sizes = [n for n in _sizes(a.raw_sizes) if task not in tasks or n not in trained]
+    for task in comma_names(a.raw_tasks):
+        sizes = [n for n in comma_sizes(a.raw_sizes) if task not in tasks or n not in trained]
         for impl in impls if sizes else []:
             args = ["--raw-row", "--task", task, "--impl", impl, "--raw-steps", str(a.raw_steps)]
             out = run_child(__file__, args + ["--raw-sizes", ",".join(map(str, sizes))])
@@ -227,7 +227,7 @@ def main() -> None:
         print(json.dumps(measure(a.task, a.num_envs, a.iterations, a.raw_steps, a.impl)))
         return
     if a.raw_row:
-        print(json.dumps(measure_raw(a.task, _sizes(a.raw_sizes), a.raw_steps, a.impl)))
+        print(json.dumps(measure_raw(a.task, comma_sizes(a.raw_sizes), a.raw_steps, a.impl)))
         return
 
     rows = grid_rows(a) if a.grid else []
