@@ -368,6 +368,18 @@ def entropy_cost_at(cfg: PPOConfig, mu: jax.Array) -> float | jax.Array:
     return cfg.entropy_cost + (cfg.entropy_cost_final - cfg.entropy_cost) * jnp.mean(mu)
 
 
+def update(loss_fn, optimizer, cfg: PPOConfig, ts: TrainState, normalizer, data, key):
+    """An iteration's SGD step: `sgd` on the rollout's time-major `data`, made batch-major,
+    with the entropy cost at ts's mu (reported among the losses as `entropy_cost`)."""
+    data = jax.tree.map(lambda x: jnp.swapaxes(x, 0, 1), data)
+    entropy_cost = entropy_cost_at(cfg, ts.curriculum.mu)
+    loss = functools.partial(loss_fn, entropy_cost=entropy_cost)
+    params, opt_state, losses = sgd(
+        loss, optimizer, ts.params, ts.opt_state, normalizer, data, key, cfg
+    )
+    return params, opt_state, losses | {"entropy_cost": jnp.asarray(entropy_cost, jnp.float32)}
+
+
 def make_iteration(
     env: Env,
     networks,
@@ -410,25 +422,13 @@ def make_iteration(
             curriculum_retreat,
         )
 
-        # 4. SGD epochs on the batch-major data.
-        data = jax.tree.map(lambda x: jnp.swapaxes(x, 0, 1), data)
-        entropy_cost = entropy_cost_at(cfg, ts.curriculum.mu)
-        params, opt_state, losses = sgd(
-            functools.partial(loss_fn, entropy_cost=entropy_cost),
-            optimizer,
-            ts.params,
-            ts.opt_state,
-            normalizer,
-            data,
-            k_sgd,
-            cfg,
-        )
+        # 4. SGD epochs on the rollout.
+        params, opt_state, losses = update(loss_fn, optimizer, cfg, ts, normalizer, data, k_sgd)
 
         means = {
             **{f"loss/{k}": v for k, v in losses.items()},
             **{f"reward/{k}": v.mean() for k, v in outs.terms.items()},
             "step_reward": outs.reward.mean(),
-            "loss/entropy_cost": jnp.asarray(entropy_cost, jnp.float32),
         }
         maxima = jax.lax.pmax(episode_maxima(outs, counted), AXIS)
         # the batch's worst step: an outlier (jittering physics) shows here, not in means
