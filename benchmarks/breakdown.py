@@ -10,8 +10,9 @@ iterations in, timed as the median of --repeats calls after a compiling one. The
 rollout phases step the same trajectories: env replays the policy's actions (recorded
 once), and physics each of env's steps from the state env stepped it from (so an episode
 that ends and restarts costs the same in both):
-    physics    the action filter and `env.physics_step` (the substeps of `mjx.step` and
-               the task's contact flags) alone;
+    physics    the action filter, the task's assist wrench (wall backflip) and
+               `env.physics_step` (the substeps of `mjx.step` and the task's contact
+               flags) alone;
     env        `env.step_batch`: physics plus the task's observation, reward, termination,
                memory and resets;
     rollout    `ppo.rollout`: env plus policy inference and sampling;
@@ -83,10 +84,12 @@ def phase_functions(run: Run) -> dict[str, Callable]:
         control = jax.vmap(env.control)
         step = jax.vmap(functools.partial(env.physics_step, nworld=cfg.num_envs))
 
+        wrench = jax.vmap(env.assist_wrench)
+
         def one(_, step_input):
-            physics, filt, action = step_input
+            physics, filt, action, mu, contacts = step_input
             _, ctrl = control(filt, action)
-            return None, step(physics, ctrl)
+            return None, step(physics, ctrl, wrench(mu, contacts))
 
         return jax.lax.scan(one, None, trajectory)[1]
 
@@ -94,14 +97,14 @@ def phase_functions(run: Run) -> dict[str, Callable]:
         mu = mu_of(ts)
 
         def body(state, action):
-            before = (state.physics, state.filter, action)
+            before = (state.physics, state.filter, action, state.mu, state.contacts)
             state, out = env.step_batch(state, action, mu)
             return state, before if record else out
 
         return jax.lax.scan(body, ts.env_state, actions)[1]
 
     env_phase = jax.jit(functools.partial(env_scan, record=False))
-    # each step's physics state, filter and action: what the physics phase replays
+    # each step's physics state, filter, action, mu and contacts: what physics replays
     record = jax.jit(functools.partial(env_scan, record=True))
 
     @jax.jit
@@ -110,9 +113,7 @@ def phase_functions(run: Run) -> dict[str, Callable]:
         return ppo.rollout(env, policy, ts.env_state, mu_of(ts), key, cfg.unroll_length)
 
     def sgd(ts: ppo.TrainState, data, key: jax.Array):
-        data = jax.tree.map(lambda x: jnp.swapaxes(x, 0, 1), data)  # batch-major, as training
-        loss = functools.partial(loss_fn, entropy_cost=ppo.entropy_cost_at(cfg, ts.curriculum.mu))
-        return ppo.sgd(loss, run.optimizer, ts.params, ts.opt_state, ts.normalizer, data, key, cfg)
+        return ppo.update(loss_fn, run.optimizer, cfg, ts, ts.normalizer, data, key)
 
     # one device's mesh, as the iteration's: sgd reduces its gradients over the mesh axis
     sgd_phase = jax.jit(
