@@ -6,7 +6,8 @@
 # comes back without checkpoints). With `perf` first, run the performance grid instead
 # (benchmarks/throughput.py; results/throughput.json) and then MuJoCo Playground's Go1
 # joystick as the peer (../shared/bench/anchor_go1.py, outside the checkout: copy it to
-# .bench/ and carry that; it runs where the playground wheel is installed;
+# .bench/ and carry that; it runs where the playground wheel is installed: carry that in .wp/
+# with `--carry` while the perf job runs, as it does not fit beside .wheels in one call;
 # results/anchor_go1.json). With `breakdown` first, time each phase of a PPO iteration
 # instead (benchmarks/breakdown.py; results/breakdown.json).
 #
@@ -55,12 +56,16 @@ keep_pieces() {  # the wheels carried in .wp/ so far, kept outside the checkout
   ls -la /tmp/wparts
 }
 
-install_extras() {  # warp-lang from its pieces and any other carried wheel, each once
+install_extras() {  # warp-lang once all its pieces came, and any other carried wheel, each once
   local wheel=/tmp/warp_lang-1.19.0-py3-none-manylinux_2_28_x86_64.whl  # pyproject's pin
   if ls /tmp/wparts/warp.* >/dev/null 2>&1 && [ ! -f /tmp/site/.warp ]; then
     cat /tmp/wparts/warp.* >"$wheel"
-    python3 -m pip install -q --no-index --no-deps --no-compile --target /tmp/site "$wheel"
-    touch /tmp/site/.warp
+    if python3 -m zipfile -l "$wheel" >/dev/null 2>&1; then  # a wheel short of a piece is no zip
+      python3 -m pip install -q --no-index --no-deps --no-compile --target /tmp/site "$wheel"
+      touch /tmp/site/.warp
+    else
+      echo "warp-lang: $(ls /tmp/wparts/warp.* | wc -l) pieces so far"
+    fi
   fi
   for w in /tmp/wparts/*.whl; do
     [ -f "$w" ] && [ ! -f "$w.done" ] || continue
@@ -121,8 +126,10 @@ all_done() {  # every started job's log ends with DONE
 
 keep_pieces >/dev/null
 case "${1:-}" in
-  --carry)  # keep this call's .wp/ pieces; say how the running jobs are doing
+  --carry)  # keep this call's .wp/ pieces (installed once the project is); say how the
+    # running jobs are doing. A perf job started earlier finds a playground carried here.
     keep_pieces
+    [ -f /tmp/site/.installed ] && install_extras
     for l in "$jobs"/*/log; do
       if [ -f "$l" ]; then echo "== $l"; tail -n 2 "$l"; fi
     done
