@@ -84,7 +84,7 @@ def phase_functions(run: Run) -> dict[str, Callable]:
         control = jax.vmap(env.control)
         step = jax.vmap(functools.partial(env.physics_step, nworld=cfg.num_envs))
 
-        wrench = jax.vmap(env.assist_wrench)
+        wrench = jax.vmap(lambda mu, contacts: env.assist_wrench(env.task.params(mu), contacts))
 
         def one(_, step_input):
             physics, filt, action, mu, contacts = step_input

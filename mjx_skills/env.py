@@ -394,12 +394,10 @@ class Env:
         """The action's joint targets through the low-pass filter: (new filter state, ctrl)."""
         return filter_step(self._b, self._a, filter_state, self.joint_targets(action))
 
-    def assist_wrench(self, mu: jax.Array, contacts: jax.Array | None) -> jax.Array | None:
-        """The task's assistive wrench on the trunk for a step of an episode at `mu` that
-        last touched `contacts`; None for a task without assist."""
-        if self.task.assist is None:
-            return None
-        return self.task.assist(self.task.params(mu), contacts)
+    def assist_wrench(self, p: Params, contacts: jax.Array | None) -> jax.Array | None:
+        """The task's assistive wrench on the trunk for a step of an episode with params `p`
+        that last touched `contacts`; None for a task without assist."""
+        return None if self.task.assist is None else self.task.assist(p, contacts)
 
     # -- API
 
@@ -507,7 +505,7 @@ class Env:
         action = jnp.clip(action, -1.0, 1.0)
         filt, ctrl = self.control(state.filter, action)
         p = task.params(state.mu)
-        wrench = self.assist_wrench(state.mu, state.contacts)
+        wrench = self.assist_wrench(p, state.contacts)
         physics, torque, contacts = self.physics_step(state.physics, ctrl, wrench, nworld)
 
         diverged = ~(
