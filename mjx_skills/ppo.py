@@ -370,7 +370,8 @@ def entropy_cost_at(cfg: PPOConfig, mu: jax.Array) -> float | jax.Array:
 
 def update(loss_fn, optimizer, cfg: PPOConfig, ts: TrainState, normalizer, data, key):
     """An iteration's SGD step: `sgd` on the rollout's time-major `data`, made batch-major,
-    with the entropy cost at ts's mu (reported among the losses as `entropy_cost`)."""
+    with the entropy cost at ts's mu (reported among the losses as `entropy_cost`).
+    `normalizer` is passed apart from ts: the iteration has just added this rollout to it."""
     data = jax.tree.map(lambda x: jnp.swapaxes(x, 0, 1), data)
     entropy_cost = entropy_cost_at(cfg, ts.curriculum.mu)
     loss = functools.partial(loss_fn, entropy_cost=entropy_cost)
