@@ -16,7 +16,8 @@ mu at each reset. The paper's reward terms, sign-free with signed weights below:
 - `upright_after_passing`: once the trunk is past the obstacle, how upright it is
   (`posture.uprightness`: 1 level, 1/2 at 20 deg), paid every step: the landing the
   success detector asks for (not one of the paper's terms; see WEIGHTS for why);
-- early termination (falling, tilting over, leaving the lane), with a fixed penalty.
+- early termination (falling, tilting over, leaving the lane and, with the
+  `touch_ends_episode` option, touching the obstacle), with a fixed penalty.
 The policy sees the obstacle's height; only the full observation says where it is.
 Success: the trunk passes the obstacle's far side without any contact with it, lands on
 its feet and stays on them (upright, trunk clear of the ground) for 1 s.
@@ -62,6 +63,16 @@ HOLD_STEPS = 100  # 1 s on the feet after landing
 # episode's forward-velocity reward, so it stays the worse outcome.
 TERMINATION_PENALTY = 2.0
 TOUCH_COST = 1.0  # the first robot-obstacle contact of an episode (see WEIGHTS)
+# Off by default (the paper's terms): with it, any robot-obstacle contact ends the episode
+# as a fall does. Both 15-min GPU runs that climbed past 0.27 m collapsed to standing still
+# (skills.json), and in the pooled one (fe1c145, per-step contact cost only) the contact
+# term was what grew: from -0.001 to -0.020 per step averaged over all envs within 45
+# iterations, then above the forward-velocity reward (+0.011 per step): ~43 steps of
+# contact per episode, where ~3 before. A robot caught on the hurdle (straddling it, its
+# trunk on the top, neither fallen nor tilted) pays 0.1 a step for as long as it stays
+# there, up to ~15 an episode; ending the episode there caps a touch at the fall's cost.
+# Untested in training.
+TOUCH_ENDS_EPISODE = False
 
 # the pairs of assets/scene_obstacle.xml the task reads, in this order
 OBSTACLE_PAIRS = GO1.pairs_with("obstacle")  # trunk, 4 feet, 4 calves
@@ -204,11 +215,12 @@ def reward(
     return weighted_reward(terms, weights, CONTROL_DT)
 
 
-def terminated(robot: RobotState, p: Params) -> jax.Array:
+def terminated(robot: RobotState, p: Params, touch_ends_episode: bool = False) -> jax.Array:
     fallen = trunk_clearance(robot) < 0.0
     tilted = -robot.gravity[2] < jnp.cos(MAX_TILT)
     left_lane = jnp.abs(robot.trunk_pos[1]) > LANE_HALF_WIDTH
-    return fallen | tilted | left_lane
+    touched = (obstacle_contact(robot) > 0.0) & touch_ends_episode
+    return fallen | tilted | left_lane | touched
 
 
 def init_memory() -> Memory:
@@ -253,14 +265,21 @@ def episode_stats(m: Memory) -> dict[str, jax.Array]:
     }
 
 
-def make(obstacle_height: float = 0.40, touch_cost: float = TOUCH_COST) -> Task:
-    """The task with the obstacle's target height (m, at mu = 1) and the cost of the
-    episode's first contact with it (return units; 0 leaves the per-step cost alone)."""
+def make(
+    obstacle_height: float = 0.40,
+    touch_cost: float = TOUCH_COST,
+    touch_ends_episode: float = float(TOUCH_ENDS_EPISODE),
+) -> Task:
+    """The task with the obstacle's target height (m, at mu = 1), the cost of the
+    episode's first contact with it (return units; 0 leaves the per-step cost alone), and
+    whether a contact ends the episode (1) or not (0; task options are numbers)."""
     top = 2 * OBSTACLE_HALF_SIZE[2]
     if not 0.0 < obstacle_height <= top:
         raise ValueError(f"obstacle_height must be in (0, {top:g}] m, got {obstacle_height}")
     if not 0.0 <= touch_cost <= 100.0:
         raise ValueError(f"touch_cost must be in [0, 100], got {touch_cost}")
+    if touch_ends_episode not in (0.0, 1.0):
+        raise ValueError(f"touch_ends_episode must be 0 or 1, got {touch_ends_episode}")
     weights = WEIGHTS | {"obstacle_first_contact": -touch_cost / CONTROL_DT}
 
     def params(mu: jax.Array) -> Params:
@@ -287,7 +306,7 @@ def make(obstacle_height: float = 0.40, touch_cost: float = TOUCH_COST) -> Task:
         ),
         params=params,
         reward=functools.partial(reward, weights=weights),
-        terminated=terminated,
+        terminated=functools.partial(terminated, touch_ends_episode=bool(touch_ends_episode)),
         init_memory=init_memory,
         update_memory=update_memory,
         success=success,

@@ -219,7 +219,11 @@ def test_tasks_json(capsys):
     assert "locomotion" in [t["name"] for t in tasks]
     by_name = {t["name"]: t for t in tasks}
     assert {"running_jump", "backflip", "barrel_roll"} <= set(by_name)
-    assert by_name["running_jump"]["options"] == {"obstacle_height": 0.4, "touch_cost": 1.0}
+    assert by_name["running_jump"]["options"] == {
+        "obstacle_height": 0.4,
+        "touch_cost": 1.0,
+        "touch_ends_episode": 0.0,
+    }
     assert by_name["locomotion"]["options"] == {}
     assert by_name["backflip"]["action_scale"] == 0.8
     # the flips decide per iteration, the environment-driven tasks on num_envs episodes

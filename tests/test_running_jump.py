@@ -76,7 +76,11 @@ def test_obstacle_height_follows_mu(mu, height):
 
 
 def test_target_height_is_an_option():
-    assert task_options("running_jump") == {"obstacle_height": 0.40, "touch_cost": RJ.TOUCH_COST}
+    assert task_options("running_jump") == {
+        "obstacle_height": 0.40,
+        "touch_cost": RJ.TOUCH_COST,
+        "touch_ends_episode": 0.0,
+    }
     task = get_task("running_jump", {"obstacle_height": 0.5})
     assert float(task.params(jnp.float32(1.0)).obstacle_height) == pytest.approx(0.5)
     assert "0.5 m" in task.description
@@ -167,6 +171,20 @@ def test_termination():
     assert bool(RJ.TASK.terminated(robot(pitch=1.2), p))  # tipped over
     assert bool(RJ.TASK.terminated(robot(y=1.2), p))  # left the lane, around the obstacle
     assert float(p.termination_penalty) == RJ.TERMINATION_PENALTY
+    assert not bool(RJ.TASK.terminated(robot(contacts=[0]), p))  # a touch alone: on by default
+
+
+def test_a_touch_ends_the_episode_with_the_option():
+    task = get_task("running_jump", {"touch_ends_episode": 1.0})
+    p = task.params(jnp.float32(1.0))
+    assert not bool(task.terminated(robot(), p))
+    for k in range(len(RJ.OBSTACLE_PAIRS)):  # trunk, any foot, any calf
+        assert bool(task.terminated(robot(contacts=[k]), p))
+    feet_down = range(len(RJ.OBSTACLE_PAIRS), N_CONTACTS)
+    assert not bool(task.terminated(robot(contacts=feet_down), p))  # running on the floor
+    assert bool(task.terminated(robot(z=0.05), p))  # the other endings stay
+    with pytest.raises(ValueError, match="touch_ends_episode must be 0 or 1"):
+        get_task("running_jump", {"touch_ends_episode": 0.5})
 
 
 # --- success on synthetic trajectories ---------------------------------------------------
