@@ -65,13 +65,13 @@ TERMINATION_PENALTY = 2.0
 TOUCH_COST = 1.0  # the first robot-obstacle contact of an episode (see WEIGHTS)
 # Off by default (the paper's terms): with it, any robot-obstacle contact ends the episode
 # as a fall does. Both 15-min GPU runs that climbed past 0.27 m collapsed to standing still
-# (skills.json), and in the pooled one (fe1c145, per-step contact cost only) the contact
-# term was what grew: from -0.001 to -0.020 per step averaged over all envs within 45
-# iterations, then above the forward-velocity reward (+0.011 per step): ~43 steps of
-# contact per episode, where ~3 before. A robot caught on the hurdle (straddling it, its
-# trunk on the top, neither fallen nor tilted) pays 0.1 a step for as long as it stays
-# there, up to ~15 an episode; ending the episode there caps a touch at the fall's cost.
-# Untested in training.
+# (skills.json), and in both the contact term grew with the falls: per step, averaged over
+# all envs, from -0.001 to -0.020 within 45 iterations in the pooled run (fe1c145; per-step
+# cost only) and to -0.016 in the per-iteration one (896988d), past the forward-velocity
+# reward (+0.011): ~40 steps of contact per episode, where ~3 before. A robot held against
+# or on the hurdle, neither fallen nor tilted, pays 0.1 a step for as long as it stays
+# (up to ~15 an episode; what held it is a guess, no frames of it came back); ending the
+# episode at the contact caps a touch at the fall's cost. Untested in training.
 TOUCH_ENDS_EPISODE = False
 
 # the pairs of assets/scene_obstacle.xml the task reads, in this order
