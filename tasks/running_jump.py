@@ -16,8 +16,7 @@ mu at each reset. The paper's reward terms, sign-free with signed weights below:
 - `upright_after_passing`: once the trunk is past the obstacle, how upright it is
   (`posture.uprightness`: 1 level, 1/2 at 20 deg), paid every step: the landing the
   success detector asks for (not one of the paper's terms; see WEIGHTS for why);
-- early termination (falling, tilting over, leaving the lane and, with the
-  `touch_ends_episode` option, touching the obstacle), with a fixed penalty.
+- early termination (falling, tilting over, leaving the lane), with a fixed penalty.
 The policy sees the obstacle's height; only the full observation says where it is.
 Success: the trunk passes the obstacle's far side without any contact with it, lands on
 its feet and stays on them (upright, trunk clear of the ground) for 1 s.
@@ -63,16 +62,18 @@ HOLD_STEPS = 100  # 1 s on the feet after landing
 # episode's forward-velocity reward, so it stays the worse outcome.
 TERMINATION_PENALTY = 2.0
 TOUCH_COST = 1.0  # the first robot-obstacle contact of an episode (see WEIGHTS)
-# Off by default (the paper's terms): with it, any robot-obstacle contact ends the episode
-# as a fall does. Both 15-min GPU runs that climbed past 0.27 m collapsed to standing still
+# The cost of each second of robot-obstacle contact (0.1 a step; the `contact_cost`
+# option). Both 15-min GPU runs that climbed past 0.27 m collapsed to standing still
 # (skills.json), and in both the contact term grew with the falls: per step, averaged over
-# all envs, from -0.001 to -0.020 within 45 iterations in the pooled run (fe1c145; per-step
-# cost only) and to -0.016 in the per-iteration one (896988d), past the forward-velocity
-# reward (+0.011): ~40 steps of contact per episode, where ~3 before. A robot held against
-# or on the hurdle, neither fallen nor tilted, pays 0.1 a step for as long as it stays
-# (up to ~15 an episode; what held it is a guess, no frames of it came back); ending the
-# episode at the contact caps a touch at the fall's cost. Untested in training.
-TOUCH_ENDS_EPISODE = False
+# all envs, from -0.001 to -0.020 within 45 iterations in the pooled run (fe1c145) and to
+# -0.016 in the per-iteration one (896988d), past the forward-velocity reward (+0.011):
+# ~40 steps of contact per episode, where ~3 before. A robot held against or on the
+# hurdle pays 0.1 a step for as long as it stays, more than a fall (2) costs within the
+# ~1 s horizon, so falling over is its way out; what held them is a guess (no frames of
+# it came back). With 0, a touch costs TOUCH_COST once, however long it lasts, and a
+# robot held there still forgoes the forward reward. Untested in training; a harsher
+# one-off cost (3) made a touching CPU policy stop running (see WEIGHTS).
+CONTACT_COST = 10.0
 
 # the pairs of assets/scene_obstacle.xml the task reads, in this order
 OBSTACLE_PAIRS = GO1.pairs_with("obstacle")  # trunk, 4 feet, 4 calves
@@ -82,7 +83,7 @@ WEIGHTS = {
     "forward_velocity": 1.0,
     "joint_torque_l2": -2e-4,
     "trajectory_deviation_l2": -20.0,
-    "obstacle_contact": -10.0,
+    "obstacle_contact": -CONTACT_COST,
     # Not among the paper's terms. At 0.1 a step of contact, a toe clipping the obstacle
     # for a few steps cost ~0.3 of a ~6 return, so touching and clearing paid nearly the
     # same: in the pooled 15-min H200 run (fe1c145) the policy's mode touched the obstacle
@@ -215,12 +216,11 @@ def reward(
     return weighted_reward(terms, weights, CONTROL_DT)
 
 
-def terminated(robot: RobotState, p: Params, touch_ends_episode: bool = False) -> jax.Array:
+def terminated(robot: RobotState, p: Params) -> jax.Array:
     fallen = trunk_clearance(robot) < 0.0
     tilted = -robot.gravity[2] < jnp.cos(MAX_TILT)
     left_lane = jnp.abs(robot.trunk_pos[1]) > LANE_HALF_WIDTH
-    touched = (obstacle_contact(robot) > 0.0) & touch_ends_episode
-    return fallen | tilted | left_lane | touched
+    return fallen | tilted | left_lane
 
 
 def init_memory() -> Memory:
@@ -268,19 +268,22 @@ def episode_stats(m: Memory) -> dict[str, jax.Array]:
 def make(
     obstacle_height: float = 0.40,
     touch_cost: float = TOUCH_COST,
-    touch_ends_episode: float = float(TOUCH_ENDS_EPISODE),
+    contact_cost: float = CONTACT_COST,
 ) -> Task:
     """The task with the obstacle's target height (m, at mu = 1), the cost of the
     episode's first contact with it (return units; 0 leaves the per-step cost alone), and
-    whether a contact ends the episode (1) or not (0; task options are numbers)."""
+    the cost of each second of contact with it (return units per s; 0 leaves the first)."""
     top = 2 * OBSTACLE_HALF_SIZE[2]
     if not 0.0 < obstacle_height <= top:
         raise ValueError(f"obstacle_height must be in (0, {top:g}] m, got {obstacle_height}")
     if not 0.0 <= touch_cost <= 100.0:
         raise ValueError(f"touch_cost must be in [0, 100], got {touch_cost}")
-    if touch_ends_episode not in (0.0, 1.0):
-        raise ValueError(f"touch_ends_episode must be 0 or 1, got {touch_ends_episode}")
-    weights = WEIGHTS | {"obstacle_first_contact": -touch_cost / CONTROL_DT}
+    if not 0.0 <= contact_cost <= 1000.0:
+        raise ValueError(f"contact_cost must be in [0, 1000], got {contact_cost}")
+    weights = WEIGHTS | {
+        "obstacle_first_contact": -touch_cost / CONTROL_DT,
+        "obstacle_contact": -contact_cost,
+    }
 
     def params(mu: jax.Array) -> Params:
         return Params(
@@ -306,7 +309,7 @@ def make(
         ),
         params=params,
         reward=functools.partial(reward, weights=weights),
-        terminated=functools.partial(terminated, touch_ends_episode=bool(touch_ends_episode)),
+        terminated=terminated,
         init_memory=init_memory,
         update_memory=update_memory,
         success=success,

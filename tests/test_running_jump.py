@@ -79,7 +79,7 @@ def test_target_height_is_an_option():
     assert task_options("running_jump") == {
         "obstacle_height": 0.40,
         "touch_cost": RJ.TOUCH_COST,
-        "touch_ends_episode": 0.0,
+        "contact_cost": RJ.CONTACT_COST,
     }
     task = get_task("running_jump", {"obstacle_height": 0.5})
     assert float(task.params(jnp.float32(1.0)).obstacle_height) == pytest.approx(0.5)
@@ -153,6 +153,21 @@ def test_the_touch_cost_is_an_option():
         get_task("running_jump", {"touch_cost": -1.0})
 
 
+def test_the_contact_cost_per_step_is_an_option():
+    def terms(task, r, **memory):
+        p, m = task.params(jnp.float32(1.0)), task.init_memory().replace(**memory)
+        return task.reward(r, jnp.zeros(12), jnp.zeros(12), p, m)[1]
+
+    touch = robot(contacts=[5])  # a calf on the obstacle, after the first contact
+    held = terms(get_task("running_jump", {"contact_cost": 30.0}), touch, touched=True)
+    assert float(held["obstacle_contact"]) == pytest.approx(-30.0 * DT)
+    free = get_task("running_jump", {"contact_cost": 0.0})
+    assert float(terms(free, touch, touched=True).get("obstacle_contact", 0.0)) == 0.0
+    assert float(terms(free, touch)["obstacle_first_contact"]) == pytest.approx(-1.0)  # kept
+    with pytest.raises(ValueError, match="contact_cost must be in"):
+        get_task("running_jump", {"contact_cost": -1.0})
+
+
 def test_standing_upright_pays_only_once_past_the_obstacle():
     def upright(r, **memory):
         return parts(r, **memory)["upright_after_passing"]
@@ -171,20 +186,6 @@ def test_termination():
     assert bool(RJ.TASK.terminated(robot(pitch=1.2), p))  # tipped over
     assert bool(RJ.TASK.terminated(robot(y=1.2), p))  # left the lane, around the obstacle
     assert float(p.termination_penalty) == RJ.TERMINATION_PENALTY
-    assert not bool(RJ.TASK.terminated(robot(contacts=[0]), p))  # a touch alone: on by default
-
-
-def test_a_touch_ends_the_episode_with_the_option():
-    task = get_task("running_jump", {"touch_ends_episode": 1.0})
-    p = task.params(jnp.float32(1.0))
-    assert not bool(task.terminated(robot(), p))
-    for k in range(len(RJ.OBSTACLE_PAIRS)):  # trunk, any foot, any calf
-        assert bool(task.terminated(robot(contacts=[k]), p))
-    feet_down = range(len(RJ.OBSTACLE_PAIRS), N_CONTACTS)
-    assert not bool(task.terminated(robot(contacts=feet_down), p))  # running on the floor
-    assert bool(task.terminated(robot(z=0.05), p))  # the other endings stay
-    with pytest.raises(ValueError, match="touch_ends_episode must be 0 or 1"):
-        get_task("running_jump", {"touch_ends_episode": 0.5})
 
 
 # --- success on synthetic trajectories ---------------------------------------------------
