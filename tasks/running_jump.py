@@ -272,7 +272,7 @@ def make(
 ) -> Task:
     """The task with the obstacle's target height (m, at mu = 1), the cost of the
     episode's first contact with it (return units; 0 leaves the per-step cost alone), and
-    the cost of each second of contact with it (return units per s; 0 leaves the first)."""
+    the cost of each second of contact (return units per s; 0 leaves the first contact's)."""
     top = 2 * OBSTACLE_HALF_SIZE[2]
     if not 0.0 < obstacle_height <= top:
         raise ValueError(f"obstacle_height must be in (0, {top:g}] m, got {obstacle_height}")

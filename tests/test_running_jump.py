@@ -139,11 +139,17 @@ def test_only_the_first_contact_with_the_obstacle_costs_the_touch():
     assert first(robot(contacts=feet_down)) == 0.0
 
 
+def term_of(task, r, name, **memory) -> float:
+    """One weighted reward term of `task` (built with options) at mu = 1: 0.0 where its
+    weight is zero (a zero weight logs no term)."""
+    p, m = task.params(jnp.float32(1.0)), task.init_memory().replace(**memory)
+    _, terms = task.reward(r, jnp.zeros(12), jnp.zeros(12), p, m)
+    return float(terms.get(name, 0.0))
+
+
 def test_the_touch_cost_is_an_option():
     def first(task, r):
-        p, m = task.params(jnp.float32(1.0)), task.init_memory()
-        _, terms = task.reward(r, jnp.zeros(12), jnp.zeros(12), p, m)
-        return float(terms.get("obstacle_first_contact", 0.0))  # a zero weight logs no term
+        return term_of(task, r, "obstacle_first_contact")
 
     touch = robot(contacts=[1])  # a front foot on the obstacle
     assert first(get_task("running_jump", {"touch_cost": 2.5}), touch) == pytest.approx(-2.5)
@@ -154,16 +160,12 @@ def test_the_touch_cost_is_an_option():
 
 
 def test_the_contact_cost_per_step_is_an_option():
-    def terms(task, r, **memory):
-        p, m = task.params(jnp.float32(1.0)), task.init_memory().replace(**memory)
-        return task.reward(r, jnp.zeros(12), jnp.zeros(12), p, m)[1]
-
     touch = robot(contacts=[5])  # a calf on the obstacle, after the first contact
-    held = terms(get_task("running_jump", {"contact_cost": 30.0}), touch, touched=True)
-    assert float(held["obstacle_contact"]) == pytest.approx(-30.0 * DT)
+    costly = get_task("running_jump", {"contact_cost": 30.0})
+    assert term_of(costly, touch, "obstacle_contact", touched=True) == pytest.approx(-30.0 * DT)
     free = get_task("running_jump", {"contact_cost": 0.0})
-    assert float(terms(free, touch, touched=True).get("obstacle_contact", 0.0)) == 0.0
-    assert float(terms(free, touch)["obstacle_first_contact"]) == pytest.approx(-1.0)  # kept
+    assert term_of(free, touch, "obstacle_contact", touched=True) == 0.0
+    assert term_of(free, touch, "obstacle_first_contact") == pytest.approx(-1.0)  # kept
     with pytest.raises(ValueError, match="contact_cost must be in"):
         get_task("running_jump", {"contact_cost": -1.0})
 
