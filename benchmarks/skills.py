@@ -7,6 +7,7 @@ final checkpoint and the run's best one (see train.py) are evaluated.
     python benchmarks/skills.py running_jump --minutes 15 --seed 1
     python benchmarks/skills.py backflip running_jump=11   # TASK=MINUTES: that task's budget
     python benchmarks/skills.py backflip --set ppo.learning_rate=1e-3   # any config field
+    python benchmarks/skills.py running_jump --task-option contact_cost=0   # a task option
 
 Each run stops at its time budget (the issue's targets: flips 5 min, running jump 15,
 double jump and wall backflip 30) or its step budget, with a checkpoint; the run dirs
@@ -28,6 +29,7 @@ import sys
 import jax
 
 from mjx_skills import logs
+from mjx_skills.cli import parse_task_option
 from mjx_skills.config import PRESETS, override
 from mjx_skills.evaluate import evaluate_run
 from mjx_skills.train import train
@@ -119,6 +121,7 @@ def run_one(spec: str, a: argparse.Namespace) -> dict:
         seed=a.seed,
         total_steps=a.steps,
         max_minutes=minutes,
+        task_options=tuple(dict(a.task_options).items()),  # the last of a repeated name wins
         **({"ppo.num_envs": a.num_envs} | dict(a.settings)),  # --set ppo.num_envs=N wins
     )
     run_dir = a.runs_dir / task
@@ -159,6 +162,7 @@ def run_one(spec: str, a: argparse.Namespace) -> dict:
     if a.preset != "gpu":
         command += f" --preset {a.preset}"
     command += "".join(f" --set {name}={value}" for name, value in a.settings)
+    command += "".join(f" --task-option {k}={v:g}" for k, v in config.task_options)
     return {
         "task": task,
         "device": jax.devices()[0].device_kind,
@@ -185,6 +189,7 @@ def run_one(spec: str, a: argparse.Namespace) -> dict:
         "seed": a.seed,
         "num_envs": config.ppo.num_envs,
         "settings": dict(a.settings),
+        "task_options": dict(config.task_options),
         "command": command,
         "commit": code_revision(),
     }
@@ -225,6 +230,15 @@ def main() -> None:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--preset", default="gpu", choices=sorted(PRESETS))
     add_set_argument(p, "a config field for every task, e.g. ppo.num_epochs=8 (repeatable)")
+    p.add_argument(
+        "--task-option",
+        type=parse_task_option,
+        action="append",
+        default=[],
+        dest="task_options",
+        metavar="NAME=VALUE",
+        help="a task option for every task, e.g. contact_cost=0 (see `mjx-skills tasks`)",
+    )
     p.add_argument("--episodes", type=int, default=1000)
     p.add_argument("--report-every", type=int, default=25, help="iterations between log lines")
     p.add_argument("--runs-dir", type=pathlib.Path, default=pathlib.Path("runs/skills"))

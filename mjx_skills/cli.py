@@ -166,7 +166,7 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--devices", type=_positive_int, help="use the first N local devices")
     t.add_argument(
         "--task-option",
-        type=_task_option,
+        type=parse_task_option,
         action="append",
         dest="task_options",
         metavar="NAME=VALUE",
@@ -232,7 +232,8 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def _task_option(text: str) -> tuple[str, float]:
+def parse_task_option(text: str) -> tuple[str, float]:
+    """`obstacle_height=0.5` as ("obstacle_height", 0.5); benchmarks/skills.py takes it too."""
     name, eq, value = text.partition("=")
     if not eq or not name.strip():
         raise argparse.ArgumentTypeError(f"expected NAME=VALUE, got {text!r}")
