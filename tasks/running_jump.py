@@ -69,8 +69,10 @@ TOUCH_COST = 1.0  # the first robot-obstacle contact of an episode (see WEIGHTS)
 # -0.016 in the per-iteration one (896988d), past the forward-velocity reward (+0.011):
 # ~40 steps of contact per episode, where ~3 before. A robot held against or on the
 # hurdle pays 0.1 a step for as long as it stays, more than a fall (2) costs within the
-# ~1 s horizon, so falling over is its way out; what held them is a guess (no frames of
-# it came back). With 0, a touch costs TOUCH_COST once, however long it lasts, and a
+# ~1 s horizon, so falling over is its way out. Such states exist: at rest on or against
+# the hurdle, the home pose stayed in contact 55-93 of 100 steps in 1 s and the task never
+# ended (benchmarks/hurdle_rest.py); that the policies were in them is a guess (no frames
+# of it came back). With 0, a touch costs TOUCH_COST once, however long it lasts, and a
 # robot held there still forgoes the forward reward. Untested in training; a harsher
 # one-off cost (3) made a touching CPU policy stop running (see WEIGHTS).
 CONTACT_COST = 10.0
