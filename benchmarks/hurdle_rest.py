@@ -22,7 +22,7 @@ import mujoco
 import numpy as np
 
 from mjx_skills.env import load_model
-from mjx_skills.robot import GO1, RobotState, rotate_inverse
+from mjx_skills.robot import GO1, RobotIndex, robot_state
 from mjx_skills.task import CONTROL_DT
 from mjx_skills.tasks import running_jump as rj
 
@@ -34,32 +34,15 @@ SECONDS = 1.0
 RESULTS = pathlib.Path(__file__).parent / "results"
 
 
-def robot_state(d: mujoco.MjData) -> RobotState:
-    """The fields the task's termination reads (trunk pose, gravity in the trunk frame)."""
-    quat = jnp.asarray(d.qpos[3:7])
-    zeros3, zeros12 = jnp.zeros(3), jnp.zeros(12)
-    return RobotState(
-        trunk_pos=jnp.asarray(d.qpos[:3]),
-        trunk_quat=quat,
-        trunk_lin_vel=zeros3,
-        trunk_lin_vel_local=zeros3,
-        trunk_ang_vel=zeros3,
-        gravity=rotate_inverse(quat, jnp.asarray([0.0, 0.0, -1.0])),
-        joint_pos=zeros12,
-        joint_vel=zeros12,
-        joint_torque=zeros12,
-    )
-
-
 def rest(m: mujoco.MjModel, height: float, dx: float, dz: float) -> tuple[dict, mujoco.MjData]:
     """Hold the home control for SECONDS from the start; the contact and termination tally."""
-    d = mujoco.MjData(m)
-    mujoco.mj_resetDataKeyframe(m, d, 0)
+    d, index = mujoco.MjData(m), RobotIndex.resolve(m)
+    mujoco.mj_resetDataKeyframe(m, d, m.keyframe(GO1.home_key).id)
     p = rj.TASK.params(jnp.float32(0.0)).replace(obstacle_height=jnp.float32(height))
     pos, _ = rj.place_obstacle(p)
     d.mocap_pos[0] = np.asarray(pos[0])
     d.qpos[0], d.qpos[2] = rj.OBSTACLE_X + dx, height + dz + GO1.trunk_half_sizes[2]
-    obstacle = m.geom("obstacle").id
+    obstacle = m.geom("obstacle").id  # it collides only through its pairs with robot geoms
     substeps = round(CONTROL_DT / m.opt.timestep)
     in_contact, ended_at = 0, None
     steps = round(SECONDS / CONTROL_DT)
@@ -69,7 +52,10 @@ def rest(m: mujoco.MjModel, height: float, dx: float, dz: float) -> tuple[dict, 
             mujoco.mj_step(m, d)
             touched |= any(obstacle in (c.geom1, c.geom2) for c in d.contact[: d.ncon])
         in_contact += touched
-        if ended_at is None and bool(rj.TASK.terminated(robot_state(d), p)):
+        robot = robot_state(
+            index, jnp.asarray(d.qpos), jnp.asarray(d.qvel), jnp.asarray(d.actuator_force)
+        )
+        if ended_at is None and bool(rj.TASK.terminated(robot, p)):
             ended_at = step
     row = {
         "obstacle_height_m": height,
