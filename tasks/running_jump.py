@@ -74,8 +74,8 @@ TOUCH_COST = 1.0  # the first robot-obstacle contact of an episode (see WEIGHTS)
 # ended (benchmarks/hurdle_rest.py); that the policies were in them is a guess (no frames
 # of it came back). With 0, a touch costs TOUCH_COST once, however long it lasts, and a
 # robot held there still forgoes the forward reward. Untested on a GPU; from scratch on the
-# CPU with it (and reach 0.8) the touched share of episodes grew with the height, to 78 %
-# at 1.3 cm above the floor (skills_cpu_probes.json). A harsher one-off cost (3) made a
+# CPU (reach 0.8) episodes touched about as often with 0 as with 10 at the same height,
+# a share growing with it (skills_cpu_probes.json). A harsher one-off cost (3) made a
 # touching CPU policy stop running (see WEIGHTS).
 CONTACT_COST = 10.0
 
