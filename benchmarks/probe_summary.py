@@ -11,6 +11,7 @@ import argparse
 import gzip
 import json
 import pathlib
+import sys
 
 from mjx_skills.logs import read_metrics
 
@@ -86,9 +87,16 @@ def summary(rows: list[dict]) -> dict:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("metrics", type=pathlib.Path, help="run dir or metrics.jsonl.gz")
-    rows = load(parser.parse_args().metrics)
+    path = parser.parse_args().metrics
+    try:
+        rows = load(path) if path.exists() else []
+    except (OSError, EOFError, json.JSONDecodeError) as err:  # a cut or corrupt .gz
+        rows, why = [], f"cannot read {path}: {err}"
+    else:
+        why = f"no metrics rows in {path}"
     if not rows:
-        raise SystemExit("probe_summary.py: no metrics rows there")
+        print(f"probe_summary.py: {why}", file=sys.stderr)
+        raise SystemExit(2)
     print(json.dumps(summary(rows), indent=1))
 
 
