@@ -11,7 +11,9 @@ cache that conftest.py sets up. The data-parallel test compiles its own (2 devic
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
+import io
 import json
 import os
 import pathlib
@@ -23,6 +25,7 @@ import subprocess
 import sys
 import textwrap
 import time
+from unittest import mock
 
 import jax
 import jax.numpy as jnp
@@ -328,6 +331,54 @@ def test_checkpoint_of_another_run(cfg, template, run_a):
     # the fields that may change on resume do not make it another run
     longer = override(cfg, total_steps=10**6, eval_every=5, checkpoint_every=7)
     assert checkpoint.restore_latest(run_a, template, Run.build(longer).checkpoint_identity())
+
+
+def _fork_run_script():
+    """benchmarks/fork_run.py, loaded as a module (benchmarks/ is no package)."""
+    import importlib.util
+
+    path = pathlib.Path(__file__).parents[1] / "benchmarks" / "fork_run.py"
+    spec = importlib.util.spec_from_file_location("fork_run", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_a_forked_run_resumes_at_the_new_mu_from_the_same_policy(template, run_a, tmp_path):
+    """benchmarks/fork_run.py: the copy's checkpoint passes --resume's identity check with
+    its own config.json, holds the source's policy at the new mu, and keeps the metrics up
+    to it; the source is untouched. Bad input gets one line, exit 2, and no copy."""
+    fork_run = _fork_run_script()
+    dst = tmp_path / "fork"
+    out = fork_run.fork(run_a, dst, 0.5, {})
+    assert (out["iteration"], out["mu_after"]) == (ITERATIONS, 0.5)
+    forked_run = Run.build(fork_run.load_run_config(dst))
+    forked = checkpoint.restore_latest(dst, template, expect=forked_run.checkpoint_identity())
+    source = checkpoint.restore_latest(run_a, template)
+    assert float(forked.state.curriculum.mu) == 0.5
+    assert float(source.state.curriculum.mu) == out["mu_before"] != 0.5
+    same = jax.tree.map(np.array_equal, forked.state.params, source.state.params)
+    assert all(jax.tree.leaves(same))
+    assert [r["iteration"] for r in logs.read_metrics(dst)] == list(range(1, ITERATIONS + 1))
+    assert checkpoint.steps(dst) == [ITERATIONS] and checkpoint.steps(run_a) == [2, 4, 6]
+
+    bad = [
+        ([str(run_a), str(dst)], "exists"),
+        ([str(run_a), str(tmp_path / "b"), "--mu", "2"], "--mu must be in [0, 1]"),
+        ([str(run_a), str(tmp_path / "c"), "--task-option", "no_such=1"], "no_such"),
+        ([str(tmp_path / "absent"), str(tmp_path / "d")], "not a run dir"),
+    ]
+    for argv, why in bad:
+        err = io.StringIO()
+        with (
+            mock.patch.object(sys, "argv", ["fork_run.py", *argv]),
+            contextlib.redirect_stderr(err),
+            pytest.raises(SystemExit) as e,
+        ):
+            fork_run.main()
+        assert e.value.code == 2 and why in err.getvalue(), (argv, err.getvalue())
+        assert len(err.getvalue().strip().splitlines()) == 1
+    assert not any((tmp_path / n).exists() for n in "bcd")
 
 
 def test_curriculum_threshold_and_step_from_the_config(cfg):

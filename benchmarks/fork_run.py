@@ -1,0 +1,93 @@
+"""Fork a run at its newest checkpoint into a new run dir, with the curriculum moved to
+another mu and/or task options changed, so two arms continue from the same policy and
+differ only in what was changed (`mjx-skills train --resume NEW` then runs one).
+
+`--resume` refuses a changed config, by design; probes that ask "what does this policy do
+when the obstacle is suddenly higher, with contact cost A or B?" need exactly that change,
+written into the copy's config.json and its checkpoint's meta. The fork keeps the source's
+metrics.jsonl (its rows up to the checkpoint), drops its `best/` (scored under the old
+settings) and older checkpoints, and leaves the source untouched.
+
+  python benchmarks/fork_run.py SRC DST [--mu 0.3] [--task-option contact_cost=10]
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import pathlib
+import shutil
+import sys
+
+import jax.numpy as jnp
+
+from mjx_skills import checkpoint, logs
+from mjx_skills.train import Run, RunDirError, load_run_config
+
+
+def parse_option(text: str) -> tuple[str, float]:
+    name, _, value = text.partition("=")
+    try:
+        return name, float(value)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected NAME=NUMBER, got {text!r}") from None
+
+
+def fork(src: pathlib.Path, dst: pathlib.Path, mu: float | None, options: dict) -> dict:
+    """Write DST and return what it starts from: iteration, mu before and after, options."""
+    config = load_run_config(src)
+    run = Run.build(config)  # the source's config, to read its checkpoint
+    restored = checkpoint.restore_latest(
+        src,
+        run.initial_state(),
+        expect=run.checkpoint_identity(),
+        absent_as=run.identity_defaults(),
+    )
+    state, old_mu = restored.state, float(jnp.mean(restored.state.curriculum.mu))
+    if mu is not None:
+        curriculum = state.curriculum.replace(mu=jnp.full_like(state.curriculum.mu, mu))
+        state = state.replace(curriculum=curriculum)
+    new_options = tuple(sorted((dict(config.task_options) | options).items()))
+    new_run = Run.build(dataclasses.replace(config, task_options=new_options))
+
+    dst.mkdir(parents=True)
+    (dst / logs.CONFIG).write_text(json.dumps(new_run.config.to_dict(), indent=2) + "\n")
+    rows = [r for r in logs.read_metrics(src) if r.get("iteration", 0) <= restored.step]
+    (dst / logs.METRICS).write_text("".join(json.dumps(r) + "\n" for r in rows))
+    meta = restored.meta | new_run.checkpoint_identity()
+    checkpoint.save(dst, restored.step, state, meta, keep=1)
+    return {
+        "source": str(src),
+        "iteration": restored.step,
+        "mu_before": old_mu,
+        "mu_after": old_mu if mu is None else mu,
+        "task_options": dict(new_options),
+    }
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("src", type=pathlib.Path, help="run dir with a checkpoint")
+    parser.add_argument("dst", type=pathlib.Path, help="new run dir (must not exist)")
+    parser.add_argument("--mu", type=float, help="curriculum mu to continue at, in [0, 1]")
+    parser.add_argument("--task-option", type=parse_option, action="append", default=[])
+    args = parser.parse_args()
+    problem = None
+    if args.dst.exists():
+        problem = f"{args.dst} exists; pick a new run dir"
+    elif args.mu is not None and not 0.0 <= args.mu <= 1.0:
+        problem = f"--mu must be in [0, 1], got {args.mu}"
+    if problem is None:
+        try:
+            print(json.dumps(fork(args.src, args.dst, args.mu, dict(args.task_option))))
+            return
+        except (checkpoint.CheckpointError, RunDirError, OSError, ValueError) as e:
+            shutil.rmtree(args.dst, ignore_errors=True)
+            problem = str(e).splitlines()[0] if str(e) else type(e).__name__
+    print(f"fork_run.py: {problem}", file=sys.stderr)
+    raise SystemExit(2)
+
+
+if __name__ == "__main__":
+    main()
