@@ -1,6 +1,7 @@
 """Fork a run at its newest checkpoint into a new run dir, with the curriculum moved to
-another mu and/or task options changed, so two arms continue from the same policy and
-differ only in what was changed (`mjx-skills train --resume NEW` then runs one).
+another mu, task options changed and/or the curriculum's retreat set, so two arms continue
+from the same policy and differ only in what was changed (`mjx-skills train --resume NEW`
+then runs one).
 
 `--resume` refuses a changed config, by design; probes that ask "what does this policy do
 when the obstacle is suddenly higher, with contact cost A or B?" need exactly that change,
@@ -9,6 +10,7 @@ metrics.jsonl (its rows up to the checkpoint), drops its `best/` (scored under t
 settings) and older checkpoints, and leaves the source untouched.
 
   python benchmarks/fork_run.py SRC DST [--mu 0.3] [--task-option contact_cost=10]
+                                        [--curriculum-retreat 3.0]
 """
 
 from __future__ import annotations
@@ -34,7 +36,13 @@ def parse_option(text: str) -> tuple[str, float]:
         raise argparse.ArgumentTypeError(f"expected NAME=NUMBER, got {text!r}") from None
 
 
-def fork(src: pathlib.Path, dst: pathlib.Path, mu: float | None, options: dict) -> dict:
+def fork(
+    src: pathlib.Path,
+    dst: pathlib.Path,
+    mu: float | None,
+    options: dict,
+    retreat: float | None = None,
+) -> dict:
     """Write DST and return what it starts from: iteration, mu before and after, options."""
     config = load_run_config(src)
     run = Run.build(config)  # the source's config, to read its checkpoint
@@ -49,7 +57,10 @@ def fork(src: pathlib.Path, dst: pathlib.Path, mu: float | None, options: dict) 
         curriculum = state.curriculum.replace(mu=jnp.full_like(state.curriculum.mu, mu))
         state = state.replace(curriculum=curriculum)
     new_options = tuple(sorted((dict(config.task_options) | options).items()))
-    new_run = Run.build(dataclasses.replace(config, task_options=new_options))
+    changes = {"task_options": new_options}
+    if retreat is not None:
+        changes["curriculum_retreat"] = retreat
+    new_run = Run.build(dataclasses.replace(config, **changes))  # validates the changes
 
     dst.mkdir(parents=True)
     (dst / logs.CONFIG).write_text(json.dumps(new_run.config.to_dict(), indent=2) + "\n")
@@ -63,6 +74,7 @@ def fork(src: pathlib.Path, dst: pathlib.Path, mu: float | None, options: dict) 
         "mu_before": old_mu,
         "mu_after": old_mu if mu is None else mu,
         "task_options": dict(new_options),
+        "curriculum_retreat": new_run.config.curriculum_retreat,
     }
 
 
@@ -72,6 +84,9 @@ def main() -> None:
     parser.add_argument("dst", type=pathlib.Path, help="new run dir (must not exist)")
     parser.add_argument("--mu", type=float, help="curriculum mu to continue at, in [0, 1]")
     parser.add_argument("--task-option", type=parse_option, action="append", default=[])
+    parser.add_argument(
+        "--curriculum-retreat", type=float, metavar="R", help="step mu down below this return"
+    )
     args = parser.parse_args()
     problem = None
     if args.dst.exists():
@@ -80,7 +95,13 @@ def main() -> None:
         problem = f"--mu must be in [0, 1], got {args.mu}"
     if problem is None:
         try:
-            print(json.dumps(fork(args.src, args.dst, args.mu, dict(args.task_option))))
+            print(
+                json.dumps(
+                    fork(
+                        args.src, args.dst, args.mu, dict(args.task_option), args.curriculum_retreat
+                    )
+                )
+            )
             return
         except (checkpoint.CheckpointError, RunDirError, OSError, ValueError) as e:
             shutil.rmtree(args.dst, ignore_errors=True)

@@ -361,12 +361,18 @@ def test_a_forked_run_resumes_at_the_new_mu_from_the_same_policy(template, run_a
     assert all(jax.tree.leaves(same))
     assert [r["iteration"] for r in logs.read_metrics(dst)] == list(range(1, ITERATIONS + 1))
     assert checkpoint.steps(dst) == [ITERATIONS] and checkpoint.steps(run_a) == [2, 4, 6]
+    retreating = fork_run.fork(run_a, tmp_path / "r", None, {}, retreat=-1.0)
+    assert (retreating["curriculum_retreat"], retreating["mu_after"]) == (-1.0, out["mu_before"])
+    retreat_run = Run.build(fork_run.load_run_config(tmp_path / "r"))
+    assert retreat_run.config.curriculum_retreat == -1.0
+    checkpoint.restore_latest(tmp_path / "r", template, expect=retreat_run.checkpoint_identity())
 
     bad = [
         ([str(run_a), str(dst)], "exists"),
         ([str(run_a), str(tmp_path / "b"), "--mu", "2"], "--mu must be in [0, 1]"),
         ([str(run_a), str(tmp_path / "c"), "--task-option", "no_such=1"], "no_such"),
         ([str(tmp_path / "absent"), str(tmp_path / "d")], "not a run dir"),
+        ([str(run_a), str(tmp_path / "e"), "--curriculum-retreat", "1e9"], "below R_bar"),
     ]
     for argv, why in bad:
         err = io.StringIO()
@@ -378,7 +384,7 @@ def test_a_forked_run_resumes_at_the_new_mu_from_the_same_policy(template, run_a
             fork_run.main()
         assert e.value.code == 2 and why in err.getvalue(), (argv, err.getvalue())
         assert len(err.getvalue().strip().splitlines()) == 1
-    assert not any((tmp_path / n).exists() for n in "bcd")
+    assert not any((tmp_path / n).exists() for n in "bcde")
 
 
 def test_curriculum_threshold_and_step_from_the_config(cfg):
