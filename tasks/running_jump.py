@@ -76,7 +76,10 @@ TOUCH_COST = 1.0  # the first robot-obstacle contact of an episode (see WEIGHTS)
 # robot held there still forgoes the forward reward. Untested on a GPU; from scratch on the
 # CPU (reach 0.8) episodes touched about as often with 0 as with 10 at the same height,
 # a share growing with it (skills_cpu_probes.json). A harsher one-off cost (3) made a
-# touching CPU policy stop running (see WEIGHTS).
+# touching CPU policy stop running (see WEIGHTS). With the obstacle raised 7 cm at once on
+# a CPU checkpoint, 10 replayed the collapse (contact cost, falls x14, then stopping short),
+# 1 stopped short later without the falls, and 0 parked on the hurdle instead (all three at
+# a return of ~0.3; skills_cpu_probes.json, running_jump_raised_obstacle_contact_cost_0_vs_10).
 CONTACT_COST = 10.0
 
 # the pairs of assets/scene_obstacle.xml the task reads, in this order
