@@ -44,6 +44,8 @@ def fork(
     retreat: float | None = None,
 ) -> dict:
     """Write DST and return what it starts from: iteration, mu before and after, options."""
+    if mu is not None and not 0.0 <= mu <= 1.0:
+        raise ValueError(f"--mu must be in [0, 1], got {mu}")
     config = load_run_config(src)
     run = Run.build(config)  # the source's config, to read its checkpoint
     restored = checkpoint.restore_latest(
@@ -88,20 +90,13 @@ def main() -> None:
         "--curriculum-retreat", type=float, metavar="R", help="step mu down below this return"
     )
     args = parser.parse_args()
-    problem = None
-    if args.dst.exists():
+    if args.dst.exists():  # checked here: a failed fork removes DST, so it must be new
         problem = f"{args.dst} exists; pick a new run dir"
-    elif args.mu is not None and not 0.0 <= args.mu <= 1.0:
-        problem = f"--mu must be in [0, 1], got {args.mu}"
-    if problem is None:
+    else:
+        options = dict(args.task_option)
         try:
-            print(
-                json.dumps(
-                    fork(
-                        args.src, args.dst, args.mu, dict(args.task_option), args.curriculum_retreat
-                    )
-                )
-            )
+            started = fork(args.src, args.dst, args.mu, options, args.curriculum_retreat)
+            print(json.dumps(started))
             return
         except (checkpoint.CheckpointError, RunDirError, OSError, ValueError) as e:
             shutil.rmtree(args.dst, ignore_errors=True)

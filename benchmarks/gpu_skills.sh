@@ -30,8 +30,9 @@
 # wheels in .wp/ (mujoco-warp, playground) are kept the same way and installed with it.
 # Needs the wheels in .wheels/ (bash ../shared/bench/gpu_wheels.sh .wheels) and runs from
 # the repo root. The tree (~29 MB) and .wheels/ (~39 MB) together pass a call's 64 MiB: move
-# pyopengl and glfw out of .wheels/ (only rendering needs them, and that runs here). The copy there has only the last landed .git under this session's tree:
-# write `git rev-parse --short HEAD > REVISION` here first and carry it with .wheels, so
+# pyopengl and glfw out of .wheels/ (only rendering needs them, and that runs here). The
+# copy there has only the last landed .git under this session's tree: write
+# `git rev-parse --short HEAD > REVISION` here first and carry it with .wheels, so
 # skills.json names the commit it measured (MJX_SKILLS_REVISION, below).
 set -euo pipefail
 repo=$(pwd)

@@ -3,18 +3,15 @@ with exit code 2 for a missing or incomplete input (no JAX here: cheap)."""
 
 from __future__ import annotations
 
-import importlib.util
 import json
-import pathlib
 import subprocess
 import sys
 
 import pytest
+from helpers import BENCHMARKS, benchmark_script
 
-SCRIPT = pathlib.Path(__file__).parents[1] / "benchmarks" / "peer.py"
-spec = importlib.util.spec_from_file_location("peer", SCRIPT)
-peer = importlib.util.module_from_spec(spec)
-spec.loader.exec_module(peer)
+peer = benchmark_script("peer")
+SCRIPT = BENCHMARKS / "peer.py"
 
 ANCHOR = {"ppo": {"env": "Go1JoystickFlatTerrain", "num_envs": 8192, "sps_after_compile": 3e5}}
 

@@ -3,16 +3,14 @@ failed ones included) and the peer's line, and bad input gets one line and exit 
 
 from __future__ import annotations
 
-import importlib.util
 import json
-import pathlib
 import subprocess
 import sys
 
-SCRIPT = pathlib.Path(__file__).parents[1] / "benchmarks" / "perf_table.py"
-spec = importlib.util.spec_from_file_location("perf_table", SCRIPT)
-perf_table = importlib.util.module_from_spec(spec)
-spec.loader.exec_module(perf_table)
+from helpers import BENCHMARKS, benchmark_script
+
+perf_table = benchmark_script("perf_table")
+SCRIPT = BENCHMARKS / "perf_table.py"
 
 TRAINED = {
     "task": "running_jump",

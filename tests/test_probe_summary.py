@@ -4,16 +4,14 @@ that skills_cpu_probes.json quotes, on hand-built metrics rows; bad input gets e
 from __future__ import annotations
 
 import gzip
-import importlib.util
 import json
-import pathlib
 import subprocess
 import sys
 
-SCRIPT = pathlib.Path(__file__).parents[1] / "benchmarks" / "probe_summary.py"
-spec = importlib.util.spec_from_file_location("probe_summary", SCRIPT)
-probe_summary = importlib.util.module_from_spec(spec)
-spec.loader.exec_module(probe_summary)
+from helpers import BENCHMARKS, benchmark_script
+
+probe_summary = benchmark_script("probe_summary")
+SCRIPT = BENCHMARKS / "probe_summary.py"
 
 
 def row(iteration: int, mu: float, height: float, episodes: int, touched: float, **extra):

@@ -31,6 +31,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from helpers import benchmark_script
 
 from mjx_skills import checkpoint, logs, ppo
 from mjx_skills.checkpoint import CheckpointError
@@ -333,22 +334,11 @@ def test_checkpoint_of_another_run(cfg, template, run_a):
     assert checkpoint.restore_latest(run_a, template, Run.build(longer).checkpoint_identity())
 
 
-def _fork_run_script():
-    """benchmarks/fork_run.py, loaded as a module (benchmarks/ is no package)."""
-    import importlib.util
-
-    path = pathlib.Path(__file__).parents[1] / "benchmarks" / "fork_run.py"
-    spec = importlib.util.spec_from_file_location("fork_run", path)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
-
-
 def test_a_forked_run_resumes_at_the_new_mu_from_the_same_policy(template, run_a, tmp_path):
     """benchmarks/fork_run.py: the copy's checkpoint passes --resume's identity check with
     its own config.json, holds the source's policy at the new mu, and keeps the metrics up
     to it; the source is untouched. Bad input gets one line, exit 2, and no copy."""
-    fork_run = _fork_run_script()
+    fork_run = benchmark_script("fork_run")
     dst = tmp_path / "fork"
     out = fork_run.fork(run_a, dst, 0.5, {})
     assert (out["iteration"], out["mu_after"]) == (ITERATIONS, 0.5)
