@@ -25,15 +25,8 @@ import sys
 import jax.numpy as jnp
 
 from mjx_skills import checkpoint, logs
+from mjx_skills.cli import parse_task_option
 from mjx_skills.train import Run, RunDirError, load_run_config
-
-
-def parse_option(text: str) -> tuple[str, float]:
-    name, _, value = text.partition("=")
-    try:
-        return name, float(value)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected NAME=NUMBER, got {text!r}") from None
 
 
 def fork(
@@ -85,7 +78,7 @@ def main() -> None:
     parser.add_argument("src", type=pathlib.Path, help="run dir with a checkpoint")
     parser.add_argument("dst", type=pathlib.Path, help="new run dir (must not exist)")
     parser.add_argument("--mu", type=float, help="curriculum mu to continue at, in [0, 1]")
-    parser.add_argument("--task-option", type=parse_option, action="append", default=[])
+    parser.add_argument("--task-option", type=parse_task_option, action="append", default=[])
     parser.add_argument(
         "--curriculum-retreat", type=float, metavar="R", help="step mu down below this return"
     )

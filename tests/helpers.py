@@ -1,27 +1,13 @@
-"""Hand-built robot states for the task tests (no physics: each field set directly), and
-the benchmark scripts loaded as modules for their tests."""
+"""Hand-built robot states for the task tests (no physics: each field set directly)."""
 
 from __future__ import annotations
 
-import importlib.util
 import math
-import pathlib
-import types
 
 import jax.numpy as jnp
 import numpy as np
 
 from mjx_skills.robot import RobotState, rotate_inverse
-
-BENCHMARKS = pathlib.Path(__file__).parents[1] / "benchmarks"
-
-
-def benchmark_script(name: str) -> types.ModuleType:
-    """benchmarks/NAME.py as a module (benchmarks/ is no package): its functions to test."""
-    spec = importlib.util.spec_from_file_location(name, BENCHMARKS / f"{name}.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
 
 
 def hand_robot(

@@ -8,7 +8,7 @@ import subprocess
 import sys
 
 import pytest
-from helpers import BENCHMARKS, benchmark_script
+from bench_scripts import BENCHMARKS, benchmark_script
 
 peer = benchmark_script("peer")
 SCRIPT = BENCHMARKS / "peer.py"

@@ -7,7 +7,7 @@ import json
 import subprocess
 import sys
 
-from helpers import BENCHMARKS, benchmark_script
+from bench_scripts import BENCHMARKS, benchmark_script
 
 perf_table = benchmark_script("perf_table")
 SCRIPT = BENCHMARKS / "perf_table.py"

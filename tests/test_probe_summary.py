@@ -8,7 +8,7 @@ import json
 import subprocess
 import sys
 
-from helpers import BENCHMARKS, benchmark_script
+from bench_scripts import BENCHMARKS, benchmark_script
 
 probe_summary = benchmark_script("probe_summary")
 SCRIPT = BENCHMARKS / "probe_summary.py"

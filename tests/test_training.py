@@ -31,7 +31,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from helpers import benchmark_script
+from bench_scripts import benchmark_script
 
 from mjx_skills import checkpoint, logs, ppo
 from mjx_skills.checkpoint import CheckpointError
