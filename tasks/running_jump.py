@@ -63,23 +63,13 @@ HOLD_STEPS = 100  # 1 s on the feet after landing
 TERMINATION_PENALTY = 2.0
 TOUCH_COST = 1.0  # the first robot-obstacle contact of an episode (see WEIGHTS)
 # The cost of each second of robot-obstacle contact (0.1 a step; the `contact_cost`
-# option). Both 15-min GPU runs that climbed past 0.27 m collapsed to standing still
-# (skills.json), and in both the contact term grew with the falls: per step, averaged over
-# all envs, from -0.001 to -0.020 within 45 iterations in the pooled run (fe1c145) and to
-# -0.016 in the per-iteration one (896988d), past the forward-velocity reward (+0.011):
-# ~40 steps of contact per episode, where ~3 before. A robot held against or on the
-# hurdle pays 0.1 a step for as long as it stays, more than a fall (2) costs within the
-# ~1 s horizon, so falling over is its way out. Such states exist: at rest on or against
-# the hurdle, the home pose stayed in contact 55-93 of 100 steps in 1 s and the task never
-# ended (benchmarks/hurdle_rest.py); that the policies were in them is a guess (no frames
-# of it came back). With 0, a touch costs TOUCH_COST once, however long it lasts, and a
-# robot held there still forgoes the forward reward. Untested on a GPU; from scratch on the
-# CPU (reach 0.8) episodes touched about as often with 0 as with 10 at the same height,
-# a share growing with it (skills_cpu_probes.json). A harsher one-off cost (3) made a
-# touching CPU policy stop running (see WEIGHTS). With the obstacle raised 7 cm at once on
-# a CPU checkpoint, 10 replayed the collapse (contact cost, falls x14, then stopping short),
-# 1 stopped short later without the falls, and 0 parked on the hurdle instead (all three at
-# a return of ~0.3; skills_cpu_probes.json, running_jump_raised_obstacle_contact_cost_0_vs_10).
+# option). Both 15-min GPU runs that climbed past 0.27 m collapsed to standing still, and
+# in both the contact term grew with the falls, past the forward reward (skills.json): a
+# robot held against or on the hurdle (such rest states exist: benchmarks/hurdle_rest.py)
+# pays more by staying than by falling (2). On a CPU checkpoint with the obstacle raised
+# 7 cm at once, 10 replayed the collapse, 1 stopped short later without the falls, and 0
+# parked on the hurdle instead (skills_cpu_probes.json,
+# running_jump_raised_obstacle_contact_cost_0_vs_10). 0 is untested on a GPU.
 CONTACT_COST = 10.0
 
 # the pairs of assets/scene_obstacle.xml the task reads, in this order
@@ -91,20 +81,13 @@ WEIGHTS = {
     "joint_torque_l2": -2e-4,
     "trajectory_deviation_l2": -20.0,
     "obstacle_contact": -CONTACT_COST,
-    # Not among the paper's terms. At 0.1 a step of contact, a toe clipping the obstacle
-    # for a few steps cost ~0.3 of a ~6 return, so touching and clearing paid nearly the
-    # same: in the pooled 15-min H200 run (fe1c145) the policy's mode touched the obstacle
-    # in 100 % of the in-training evaluations from mu 0.2 on (return ~5.8, never a fall)
-    # while its samples cleared about half the time, and the threshold rule advanced on
-    # those touching returns. The first contact now costs TOUCH_COST once, so a touched run
-    # earns less than a clean one. At 3, CPU resumes of a touching 256-env checkpoint
-    # (mu 0.18) stopped running within 30-60 iterations, twice: the cost comes in one step
-    # at the obstacle, and with discount 0.99 (a ~1 s horizon) it outweighs the discounted
-    # forward reward a runner gives up by slowing down before it (an estimate: ~1 at the
-    # probe's 1.7 m/s, ~2 at 3 m/s), although a whole touched run still paid more than
-    # standing still. At 1 the same resume ran on for 150 iterations; over the 30 first,
-    # at the same 0.031 m, its samples cleared 0.26 of the episodes against 0.21 without
-    # the cost (skills_cpu_probes.json, touch_cost). Untested on a GPU.
+    # Not among the paper's terms. At 0.1 a step alone, a toe clipping the obstacle cost
+    # ~0.3 of a ~6 return: a GPU run's mode touched it in every evaluation from mu 0.2 on
+    # and the threshold rule advanced on those returns (fe1c145, skills.json). A one-off
+    # cost makes a touched run earn less than a clean one. At 3 a touching CPU checkpoint
+    # stopped running (with discount 0.99 the cost, due in one step, outweighs the forward
+    # reward given up by slowing before the obstacle); at 1 it ran on and cleared more
+    # often (skills_cpu_probes.json, touch_cost). Untested on a GPU.
     "obstacle_first_contact": -TOUCH_COST / CONTROL_DT,
     # Not among the paper's terms. Without it, a 15-min H200 run (96f43e2) cleared 0.27 m
     # in 55-75 % of its episodes but landed in 1-11 %: past the obstacle the trunk was
@@ -115,28 +98,16 @@ WEIGHTS = {
     # tasks/rotation.py).
     "upright_after_passing": 1.0,
 }
-# R_bar: running the 3 s near the 3 m/s cap earns up to ~9 of forward-velocity reward
-# (dt-scaled); a run at ~2 m/s that clears the obstacle cleanly, net of torque and
-# deviation, earns ~6, and landing level adds up to ~1.8 (the ~1.8 s after passing).
-# 6.0 asked for that clean jump and most of the level landing before the obstacle grows
-# (the sloppy landings above earn ~0.5 of it), out of reach of a policy that stops at the
-# obstacle or runs into it (contact costs 0.1 a step, and now the first contact 1). The
-# step of 0.02 raises the obstacle by 9 mm (0.45 m over 50 advances): a policy that clears
-# one height clears the next with the same motion, scaled slightly.
-# Measured (15-min H200 run, commit 896988d, episode-weighted over stretches of ~400
-# iterations): mean return 5.6-5.7 at 50-60 % success, 5.2 at 36 %; survivors alone (62-70 %
-# success) averaged ~6.1. The rule then decided on one iteration's episodes, which were
-# survivors, and advanced at those true means until the policy collapsed at 0.32 m. Since
-# the rule pools num_envs episodes (curricula/threshold.py), 6.0 is the mean over all
-# episodes, falls included: by the numbers above, ~75 % success at each height (an
-# extrapolation), untested on a GPU. Pooled at 5.5 (H200, 15 min, commit fe1c145) the
-# obstacle reached 0.274 m at 12.6 min with 50-64 % of the episodes succeeding, then the
-# policy collapsed to standing still as at 0.32 m before: the pooled rule did not prevent
-# it, so the collapse is not (only) the curriculum outrunning the policy (skills.json).
-# Since the first contact costs TOUCH_COST (1), a touched run that stays on its feet earns
-# ~4.7 (the ~5.7 the touching mode returned there, less 1) where a clean one earns ~6.1
-# (the survivors above): 5.5 is then passed at ~57 % clean clearances or more, where the
-# 0.1 a step alone let touching runs pass it; untested on a GPU.
+# R_bar: running the 3 s near the 3 m/s cap earns up to ~9 of forward reward; a clean
+# jump at ~2 m/s earns ~6 net of torque and deviation, and a level landing adds up to
+# ~1.8. The rule pools num_envs episodes, falls included (curricula/threshold.py). A
+# 15-min H200 run pooled at 5.5 (fe1c145) reached 0.274 m with 50-64 % of its episodes
+# succeeding, then collapsed to standing still: the pooled rule did not prevent it, so the
+# collapse is not (only) the curriculum outrunning the policy (skills.json). With the
+# first-contact cost, a touched run on its feet earns ~4.7 and a clean one ~6.1, so 5.5 is
+# passed at ~57 % clean clearances or more (an estimate, untested on a GPU). The step of
+# 0.02 raises the obstacle 9 mm (0.45 m over 50 advances): a policy that clears one height
+# clears the next with the same motion, scaled slightly.
 THRESHOLD = 5.5
 STEP = 0.02
 
