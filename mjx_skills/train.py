@@ -245,6 +245,70 @@ def best_score(run_dir: pathlib.Path) -> tuple[float, float] | None:
     return tuple(meta["score"]) if meta and "score" in meta else None
 
 
+def _start(run: Run, run_dir: pathlib.Path, resume: bool, say: Callable[[str], None]):
+    """The state to train from, the open log and the wall time already spent: a new run
+    dir, or the newest readable checkpoint in `run_dir` (damaged newer ones set aside)."""
+    state = run.initial_state()
+    if not resume:
+        prepare_run_dir(run_dir, run.config)
+        return state, _open_log(run_dir), 0.0
+    prepare_dir(run_dir)  # a read-only run dir is reported now, not at the first write
+    restored = checkpoint.restore_latest(
+        run_dir, state, expect=run.checkpoint_identity(), absent_as=run.identity_defaults()
+    )
+    for line, step in zip(restored.skipped, restored.skipped_steps, strict=True):
+        moved = checkpoint.set_aside(run_dir, step)
+        say(f"skipping checkpoint {line}; moved to {moved.name}")
+    say(f"resumed {run_dir} at iteration {restored.step}")
+    return (
+        ppo.shard_state(restored.state, run.mesh),
+        _open_log(run_dir, keep_until=restored.step),
+        float(restored.meta.get("wall_s", 0.0)),
+    )
+
+
+def _save(
+    run: Run, run_dir: pathlib.Path, it: int, state, wall_s: float, best: dict | None = None
+) -> None:
+    """A rolling checkpoint (and the curriculum plot), or (`best`: its score and mu, kept
+    in the meta) the new best one. A failed write keeps what was saved before."""
+    config = run.config
+    progress = {"iteration": it, "env_steps": it * config.ppo.env_steps_per_iteration}
+    meta = run.checkpoint_identity() | progress | {"wall_s": wall_s}
+    try:
+        if best is None:
+            checkpoint.save(run_dir, it, state, meta, keep=config.keep_checkpoints)
+            spec = run.env.task.curriculum
+            logs.plot_curriculum(run_dir, spec.quantity, spec.unit)
+        else:
+            old = run_dir / checkpoint.BEST_DIR / str(it)
+            if old.exists():  # from a run killed after it (the resume passed it again)
+                shutil.rmtree(old)
+            checkpoint.save(run_dir, it, state, meta | best, keep=1, folder=checkpoint.BEST_DIR)
+    except OSError as e:  # disk full, read-only, removed
+        saved = checkpoint.steps(run_dir)
+        last = f"the last good checkpoint is {saved[-1]}" if saved else "no checkpoint saved"
+        raise RunDirError(
+            f"cannot write checkpoint {it} to {run_dir}: {e.strerror or e}; {last}"
+        ) from None
+
+
+def curriculum_row(spec, curriculum: threshold.CurriculumState) -> dict:
+    """mu, the curriculum value in task units (also under its quantity's name, e.g.
+    target_speed, and any further values the task declares) and the rule's window."""
+    mu = float(np.mean(curriculum.mu))
+    value = float(spec.value(mu))
+    window = float(curriculum.last_mean_return)  # what the rule compares with R_bar
+    return {
+        "mu": mu,
+        "curriculum_value": value,
+        spec.quantity.replace(" ", "_"): value,
+        **{k: float(f(mu)) for k, f in spec.also.items()},  # e.g. assist_force_N
+        "curriculum_return": window if math.isfinite(window) else None,
+        "curriculum_episodes": float(curriculum.last_episodes),
+    }
+
+
 def train(
     config: TrainConfig,
     run_dir: pathlib.Path,
@@ -262,59 +326,17 @@ def train(
     run_dir = pathlib.Path(run_dir)
     run = Run.build(config, devices)
     config = run.config  # with the task's defaults written in
-    state = run.initial_state()
-    wall_offset = 0.0
-    if resume:
-        prepare_dir(run_dir)  # a read-only run dir is reported now, not at the first write
-        restored = checkpoint.restore_latest(
-            run_dir, state, expect=run.checkpoint_identity(), absent_as=run.identity_defaults()
-        )
-        for line, step in zip(restored.skipped, restored.skipped_steps, strict=True):
-            moved = checkpoint.set_aside(run_dir, step)
-            say(f"skipping checkpoint {line}; moved to {moved.name}")
-        state = ppo.shard_state(restored.state, run.mesh)
-        wall_offset = float(restored.meta.get("wall_s", 0.0))
-        say(f"resumed {run_dir} at iteration {restored.step}")
-        log = _open_log(run_dir, keep_until=restored.step)
-    else:
-        prepare_run_dir(run_dir, config)
-        log = _open_log(run_dir)
-
+    state, log, wall_offset = _start(run, run_dir, resume, say)
     spec = run.env.task.curriculum
-    start = int(state.iteration)
+    start = it = int(state.iteration)
     total = config.iterations
     batch = config.ppo.env_steps_per_iteration
+    best_so_far = best_score(run_dir) if resume else None
     t_start = last_save = time.perf_counter()
     row: dict = {}
-
-    best_so_far = best_score(run_dir) if resume else None
-
-    def save(it: int, wall_s: float, best: dict | None = None) -> None:
-        """A rolling checkpoint, or (`best`: its score and mu, kept in the meta) the new
-        best one."""
-        progress = {"iteration": it, "env_steps": it * batch, "wall_s": wall_s}
-        meta = run.checkpoint_identity() | progress
-        try:
-            if best is None:
-                checkpoint.save(run_dir, it, state, meta, keep=config.keep_checkpoints)
-                logs.plot_curriculum(run_dir, spec.quantity, spec.unit)
-            else:
-                old = run_dir / checkpoint.BEST_DIR / str(it)
-                if old.exists():  # from a run killed after it (the resume passed it again)
-                    shutil.rmtree(old)
-                meta |= best
-                checkpoint.save(run_dir, it, state, meta, keep=1, folder=checkpoint.BEST_DIR)
-        except OSError as e:  # disk full, read-only, removed: keep what was saved before
-            saved = checkpoint.steps(run_dir)
-            last = f"the last good checkpoint is {saved[-1]}" if saved else "no checkpoint saved"
-            raise RunDirError(
-                f"cannot write checkpoint {it} to {run_dir}: {e.strerror or e}; {last}"
-            ) from None
-
     try:
         with stop_on_signals() as flag, ThreadPoolExecutor(1) as worker:
             warming = worker.submit(run.evaluator_warmup(state))
-            it = start
             while it < total:
                 t0 = time.perf_counter()
                 state, metrics = run.iteration(state)
@@ -322,19 +344,12 @@ def train(
                 metrics, curriculum = jax.device_get((metrics, state.curriculum))
                 it += 1
                 dt = time.perf_counter() - t0
-                mu = float(np.mean(curriculum.mu))
-                window = float(curriculum.last_mean_return)  # what the rule compares
                 row = {
                     "iteration": it,
                     "env_steps": it * batch,
                     "wall_s": wall_offset + time.perf_counter() - t_start,
                     "steps_per_s": batch / dt,
-                    "mu": mu,
-                    "curriculum_value": float(spec.value(mu)),
-                    spec.quantity.replace(" ", "_"): float(spec.value(mu)),  # e.g. target_speed
-                    **{k: float(f(mu)) for k, f in spec.also.items()},  # e.g. assist_force_N
-                    "curriculum_return": window if math.isfinite(window) else None,
-                    "curriculum_episodes": float(curriculum.last_episodes),
+                    **curriculum_row(spec, curriculum),
                     **metrics_row(metrics),
                 }
                 if it == start + 1:
@@ -345,9 +360,8 @@ def train(
                 out_of_time = config.max_minutes and (
                     time.perf_counter() - t_start >= 60.0 * config.max_minutes
                 )
-                last = (
-                    it == total or stop or out_of_time or (stop_after and it - start >= stop_after)
-                )
+                enough = stop_after and it - start >= stop_after
+                last = it == total or stop or out_of_time or enough
                 score = None
                 if (config.eval_every and it % config.eval_every == 0) or last:
                     warming.result()  # compiled (and any error it raised, raised here)
@@ -355,14 +369,22 @@ def train(
                     score = target_score(row)
                 log.write(row)
                 if score is not None and (best_so_far is None or score > best_so_far):
-                    save(it, row["wall_s"], best={"score": list(score), "mu": row["mu"]})
+                    _save(
+                        run,
+                        run_dir,
+                        it,
+                        state,
+                        row["wall_s"],
+                        {"score": list(score), "mu": row["mu"]},
+                    )
                     best_so_far = score
                 if reporter:
                     reporter(row | {"total_iterations": total})
-                minutes = (time.perf_counter() - last_save) / 60.0
-                timed = config.checkpoint_minutes and minutes >= config.checkpoint_minutes
+                timed = config.checkpoint_minutes and (
+                    time.perf_counter() - last_save >= 60.0 * config.checkpoint_minutes
+                )
                 if it % config.checkpoint_every == 0 or last or timed:
-                    save(it, row["wall_s"])
+                    _save(run, run_dir, it, state, row["wall_s"])
                     last_save = time.perf_counter()
                 if stop:
                     say(f"{stop}: saved checkpoint at iteration {it} in {run_dir}")
@@ -373,7 +395,7 @@ def train(
                         f"iteration {it} in {run_dir}"
                     )
                     break
-                if stop_after and it - start >= stop_after:
+                if enough:
                     break
     finally:
         log.close()
