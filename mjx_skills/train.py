@@ -3,7 +3,7 @@
 Everything per step happens inside `ppo.make_iteration`; this module only orchestrates
 between iterations. SIGINT and SIGTERM stop the run at the next iteration boundary with a
 final checkpoint, so Ctrl-C never loses more than the iteration in flight. Each
-evaluation that beats the best score at mu = 1 so far also saves the state to `best/`.
+evaluation that beats the best score so far (`target_score`) also saves the state to `best/`.
 The evaluator is compiled on a worker thread while the first iterations run.
 """
 
@@ -232,17 +232,40 @@ def metrics_row(metrics: dict) -> dict:
     }
 
 
-def target_score(row: dict) -> tuple[float, float] | None:
-    """How good the policy is at the target task: (success rate, return) at mu = 1, from
-    an evaluation row, compared in that order (None: not a number)."""
-    score = (row["eval_mu1/success_rate"], row["eval_mu1/return"])
+def curriculum_progress(row: dict, r_bar: float) -> float:
+    """How far the policy has carried the curriculum: mu, scaled by how close the rule's
+    window return at that mu is to R_bar (0 below 0, 1 at or above R_bar). A policy that
+    collapses after its last advance keeps its mu but not its return, so this falls."""
+    window = row.get("curriculum_return")
+    if window is None or not math.isfinite(window) or r_bar <= 0.0:
+        return 0.0
+    return row["mu"] * min(1.0, max(0.0, window / r_bar))
+
+
+def target_score(row: dict, r_bar: float) -> tuple[float, float, float] | None:
+    """How good the policy is, from an evaluation row, as a tuple compared in order (None:
+    not a number): the success rate at mu = 1 first; then, among policies that succeed
+    there, the return at mu = 1, and among those that never do, the curriculum progress
+    (then that return). By the return at mu = 1 alone, the best of a running jump that
+    collapsed was a policy standing still after the collapse (skills.json, running_jump
+    `best`); by progress it is the last one that held its height."""
+    success, ret = row["eval_mu1/success_rate"], row["eval_mu1/return"]
+    progress = curriculum_progress(row, r_bar)
+    score = (success, ret, progress) if success > 0.0 else (success, progress, ret)
     return score if all(math.isfinite(v) for v in score) else None
 
 
-def best_score(run_dir: pathlib.Path) -> tuple[float, float] | None:
-    """The score of the run's best checkpoint (None: it has none)."""
+def best_score(run_dir: pathlib.Path) -> tuple[float, ...] | None:
+    """The score of the run's best checkpoint (None: it has none). One saved before the
+    score had its progress (success, return) counts as progress 0."""
     meta = checkpoint.latest_meta(run_dir, checkpoint.BEST_DIR)
-    return tuple(meta["score"]) if meta and "score" in meta else None
+    if not meta or "score" not in meta:
+        return None
+    score = tuple(meta["score"])
+    if len(score) == 2:
+        success, ret = score
+        return (success, ret, 0.0) if success > 0.0 else (success, 0.0, ret)
+    return score
 
 
 def _start(run: Run, run_dir: pathlib.Path, resume: bool, say: Callable[[str], None]):
@@ -332,6 +355,7 @@ def train(
     total = config.iterations
     batch = config.ppo.env_steps_per_iteration
     best_so_far = best_score(run_dir) if resume else None
+    r_bar = config.curriculum_r_bar()
     t_start = last_save = time.perf_counter()
     row: dict = {}
     try:
@@ -366,7 +390,7 @@ def train(
                 if (config.eval_every and it % config.eval_every == 0) or last:
                     warming.result()  # compiled (and any error it raised, raised here)
                     row |= run.eval_row(state)
-                    score = target_score(row)
+                    score = target_score(row, r_bar)
                 log.write(row)
                 if score is not None and (best_so_far is None or score > best_so_far):
                     _save(

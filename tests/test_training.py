@@ -38,7 +38,7 @@ from mjx_skills.checkpoint import CheckpointError
 from mjx_skills.config import PRESETS, override
 from mjx_skills.evaluate import load_run
 from mjx_skills.tasks import get_task
-from mjx_skills.train import Run, train
+from mjx_skills.train import Run, best_score, target_score, train
 
 # Damaged checkpoints make orbax's background callbacks raise "Event loop is closed"
 # (test_damaged_checkpoint_restores_quietly); pytest would report each as a warning.
@@ -900,6 +900,47 @@ def _scripted_evals(monkeypatch, scores: dict[int, tuple[float, float]]) -> None
     monkeypatch.setattr(Run, "eval_row", eval_row)
 
 
+def _eval(success: float, ret: float, mu: float, window: float | None) -> dict:
+    return {
+        "eval_mu1/success_rate": success,
+        "eval_mu1/return": ret,
+        "mu": mu,
+        "curriculum_return": window,
+    }
+
+
+def test_target_score_prefers_progress_until_the_target_succeeds():
+    r_bar = 5.5
+    # the collapsed running jump (skills.json): it stood still after its last advance
+    held = _eval(0.0, -9.0, mu=0.70, window=5.5)
+    collapsed = _eval(0.0, 0.4, mu=0.72, window=0.64)
+    assert target_score(held, r_bar) == (0.0, 0.70, -9.0)
+    assert target_score(collapsed, r_bar) == pytest.approx((0.0, 0.72 * 0.64 / 5.5, 0.4))
+    assert target_score(held, r_bar) > target_score(collapsed, r_bar)
+    # progress: above R_bar counts as R_bar; a negative window, or none yet, as 0
+    assert target_score(_eval(0.0, 1.0, 0.5, 9.0), r_bar)[1] == 0.5
+    assert target_score(_eval(0.0, 1.0, 0.5, -3.0), r_bar)[1] == 0.0
+    assert target_score(_eval(0.0, 1.0, 0.5, None), r_bar)[1] == 0.0
+    # once it succeeds at mu = 1: success, then the return there, then progress
+    flip = _eval(1.0, 6.4, mu=0.6, window=2.2)
+    later = _eval(1.0, 6.0, mu=1.0, window=2.8)
+    assert target_score(flip, r_bar) > target_score(later, r_bar)
+    assert target_score(_eval(0.01, -50.0, 0.0, 0.0), r_bar) > target_score(held, r_bar)
+    assert target_score(_eval(float("nan"), 1.0, 0.5, 5.0), r_bar) is None
+
+
+def test_best_score_reads_a_score_saved_before_progress(tmp_path, monkeypatch):
+    saved = {"score": [0.0, 3.0]}
+    monkeypatch.setattr(checkpoint, "latest_meta", lambda run_dir, folder: saved)
+    assert best_score(tmp_path) == (0.0, 0.0, 3.0)  # any progress beats it
+    saved["score"] = [0.5, -2.0]
+    assert best_score(tmp_path) == (0.5, -2.0, 0.0)
+    saved["score"] = [0.0, 0.7, -9.0]
+    assert best_score(tmp_path) == (0.0, 0.7, -9.0)
+    monkeypatch.setattr(checkpoint, "latest_meta", lambda run_dir, folder: None)
+    assert best_score(tmp_path) is None
+
+
 def test_best_checkpoint_is_the_highest_target_score_and_survives_resume(
     cfg, template, monkeypatch, tmp_path, capsys
 ):
@@ -914,7 +955,8 @@ def test_best_checkpoint_is_the_highest_target_score_and_survives_resume(
     train(every, run_dir, resume=True, say=quiet)
     assert checkpoint.steps(run_dir, checkpoint.BEST_DIR) == [3]
     best = checkpoint.restore_latest(run_dir, template, folder=checkpoint.BEST_DIR)
-    assert best.meta["score"] == [0.5, -2.0] and int(best.state.iteration) == 3
+    # (success, return, progress): the tiny run's mu stays 0, so progress is 0 throughout
+    assert best.meta["score"] == [0.5, -2.0, 0.0] and int(best.state.iteration) == 3
     assert checkpoint.steps(run_dir) == [2, 4, 6]  # the rolling ones are untouched
 
     scores[5] = (0.5, -1.0)  # the same run again, now beaten at 5 after the resume
