@@ -1,4 +1,4 @@
-"""Fork a run at its newest checkpoint into a new run dir, with the curriculum moved to
+"""Fork a run at its newest (or best) checkpoint into a new run dir, with the curriculum moved to
 another mu, task options changed and/or the curriculum's retreat set, so two arms continue
 from the same policy and differ only in what was changed (`mjx-skills train --resume NEW`
 then runs one).
@@ -7,9 +7,11 @@ then runs one).
 when the obstacle is suddenly higher, with contact cost A or B?" need exactly that change,
 written into the copy's config.json and its checkpoint's meta. The fork keeps the source's
 metrics.jsonl (its rows up to the checkpoint), drops its `best/` (scored under the old
-settings) and older checkpoints, and leaves the source untouched.
+settings) and older checkpoints, and leaves the source untouched. `--best` forks the
+source's `best/` instead: the policy before a collapse (train.target_score), to try what
+might have held it.
 
-  python benchmarks/fork_run.py SRC DST [--mu 0.3] [--task-option contact_cost=10]
+  python benchmarks/fork_run.py SRC DST [--best] [--mu 0.3] [--task-option contact_cost=10]
                                         [--curriculum-retreat 3.0]
 """
 
@@ -35,6 +37,7 @@ def fork(
     mu: float | None,
     options: dict,
     retreat: float | None = None,
+    best: bool = False,
 ) -> dict:
     """Write DST and return what it starts from: iteration, mu before and after, options."""
     if mu is not None and not 0.0 <= mu <= 1.0:
@@ -46,6 +49,7 @@ def fork(
         run.initial_state(),
         expect=run.checkpoint_identity(),
         absent_as=run.identity_defaults(),
+        folder=checkpoint.BEST_DIR if best else checkpoint.CHECKPOINT_DIR,
     )
     state, old_mu = restored.state, float(jnp.mean(restored.state.curriculum.mu))
     if mu is not None:
@@ -61,10 +65,11 @@ def fork(
     (dst / logs.CONFIG).write_text(json.dumps(new_run.config.to_dict(), indent=2) + "\n")
     rows = [r for r in logs.read_metrics(src) if r.get("iteration", 0) <= restored.step]
     (dst / logs.METRICS).write_text("".join(json.dumps(r) + "\n" for r in rows))
-    meta = restored.meta | new_run.checkpoint_identity()
+    meta = {k: v for k, v in restored.meta.items() if k != "score"}  # best/'s own
+    meta |= new_run.checkpoint_identity()
     checkpoint.save(dst, restored.step, state, meta, keep=1)
     return {
-        "source": str(src),
+        "source": str(src / checkpoint.BEST_DIR) if best else str(src),
         "iteration": restored.step,
         "mu_before": old_mu,
         "mu_after": old_mu if mu is None else mu,
@@ -77,6 +82,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("src", type=pathlib.Path, help="run dir with a checkpoint")
     parser.add_argument("dst", type=pathlib.Path, help="new run dir (must not exist)")
+    parser.add_argument("--best", action="store_true", help="fork SRC's best/ checkpoint")
     parser.add_argument("--mu", type=float, help="curriculum mu to continue at, in [0, 1]")
     parser.add_argument("--task-option", type=parse_task_option, action="append", default=[])
     parser.add_argument(
@@ -88,7 +94,7 @@ def main() -> None:
     else:
         options = dict(args.task_option)
         try:
-            started = fork(args.src, args.dst, args.mu, options, args.curriculum_retreat)
+            started = fork(args.src, args.dst, args.mu, options, args.curriculum_retreat, args.best)
             print(json.dumps(started))
             return
         except (checkpoint.CheckpointError, RunDirError, OSError, ValueError) as e:

@@ -334,6 +334,21 @@ def test_checkpoint_of_another_run(cfg, template, run_a):
     assert checkpoint.restore_latest(run_a, template, Run.build(longer).checkpoint_identity())
 
 
+def test_a_fork_of_the_best_checkpoint_starts_from_it(template, copy_a, tmp_path):
+    """fork_run.py --best reads best/, not the newest rolling checkpoint."""
+    fork_run = benchmark_script("fork_run")
+    shutil.rmtree(copy_a / checkpoint.CHECKPOINT_DIR / str(ITERATIONS))  # newest now 4
+    assert checkpoint.steps(copy_a, checkpoint.BEST_DIR) == [ITERATIONS]
+    out = fork_run.fork(copy_a, tmp_path / "fork", None, {}, best=True)
+    assert out["iteration"] == ITERATIONS and out["source"].endswith("best")
+    forked = checkpoint.restore_latest(tmp_path / "fork", template)
+    best = checkpoint.restore_latest(copy_a, template, folder=checkpoint.BEST_DIR)
+    assert int(forked.state.iteration) == ITERATIONS and "score" not in forked.meta
+    same = jax.tree.map(np.array_equal, forked.state.params, best.state.params)
+    assert all(jax.tree.leaves(same))
+    assert fork_run.fork(copy_a, tmp_path / "newest", None, {})["iteration"] == 4
+
+
 def test_a_forked_run_resumes_at_the_new_mu_from_the_same_policy(template, run_a, tmp_path):
     """benchmarks/fork_run.py: the copy's checkpoint passes --resume's identity check with
     its own config.json, holds the source's policy at the new mu, and keeps the metrics up
