@@ -268,7 +268,9 @@ def best_score(run_dir: pathlib.Path) -> tuple[float, ...] | None:
     return score
 
 
-def _start(run: Run, run_dir: pathlib.Path, resume: bool, say: Callable[[str], None]):
+def _start(
+    run: Run, run_dir: pathlib.Path, resume: bool, say: Callable[[str], None]
+) -> tuple[ppo.TrainState, logs.RunLog, float]:
     """The state to train from, the open log and the wall time already spent: a new run
     dir, or the newest readable checkpoint in `run_dir` (damaged newer ones set aside)."""
     state = run.initial_state()
@@ -393,14 +395,8 @@ def train(
                     score = target_score(row, r_bar)
                 log.write(row)
                 if score is not None and (best_so_far is None or score > best_so_far):
-                    _save(
-                        run,
-                        run_dir,
-                        it,
-                        state,
-                        row["wall_s"],
-                        {"score": list(score), "mu": row["mu"]},
-                    )
+                    best = {"score": list(score), "mu": row["mu"]}
+                    _save(run, run_dir, it, state, row["wall_s"], best)
                     best_so_far = score
                 if reporter:
                     reporter(row | {"total_iterations": total})
