@@ -65,9 +65,8 @@ def fork(
     (dst / logs.CONFIG).write_text(json.dumps(new_run.config.to_dict(), indent=2) + "\n")
     rows = [r for r in logs.read_metrics(src) if r.get("iteration", 0) <= restored.step]
     (dst / logs.METRICS).write_text("".join(json.dumps(r) + "\n" for r in rows))
-    meta = {k: v for k, v in restored.meta.items() if k != "score"}  # best/'s own
-    meta |= new_run.checkpoint_identity()
-    checkpoint.save(dst, restored.step, state, meta, keep=1)
+    meta = new_run.checkpoint_meta(restored.step, restored.meta.get("wall_s", 0.0))
+    checkpoint.save(dst, restored.step, state, meta, keep=1)  # best/'s score stays behind
     return {
         "source": str(src / checkpoint.BEST_DIR) if best else str(src),
         "iteration": restored.step,

@@ -81,6 +81,11 @@ class Run:
         """Meta fields a checkpoint must match to be resumed by this run."""
         return {"task": self.config.task, "config": _structural(self.config)}
 
+    def checkpoint_meta(self, it: int, wall_s: float) -> dict:
+        """A rolling checkpoint's meta: the identity and how far the run had got."""
+        steps = it * self.config.ppo.env_steps_per_iteration
+        return self.checkpoint_identity() | {"iteration": it, "env_steps": steps, "wall_s": wall_s}
+
     def identity_defaults(self) -> dict:
         """What a field missing from an older checkpoint's identity stands for: its
         default, the behaviour the run had before the field existed (ppo.desired_kl = 0,
@@ -297,12 +302,10 @@ def _save(
 ) -> None:
     """A rolling checkpoint (and the curriculum plot), or (`best`: its score and mu, kept
     in the meta) the new best one. A failed write keeps what was saved before."""
-    config = run.config
-    progress = {"iteration": it, "env_steps": it * config.ppo.env_steps_per_iteration}
-    meta = run.checkpoint_identity() | progress | {"wall_s": wall_s}
+    meta = run.checkpoint_meta(it, wall_s)
     try:
         if best is None:
-            checkpoint.save(run_dir, it, state, meta, keep=config.keep_checkpoints)
+            checkpoint.save(run_dir, it, state, meta, keep=run.config.keep_checkpoints)
             spec = run.env.task.curriculum
             logs.plot_curriculum(run_dir, spec.quantity, spec.unit)
         else:
