@@ -525,7 +525,7 @@ class Env:
 
         reward, terms = task.reward(robot, action, state.last_action, p, state.memory)
         terminated = task.terminated(robot, p) & ~diverged
-        reward = jnp.where(diverged, 0.0, reward - terminated * p.termination_penalty)
+        reward = jnp.where(diverged, 0.0, reward - terminated * task.penalty(robot, p))
         terms = {k: jnp.where(diverged, 0.0, v) for k, v in terms.items()}
         memory = task.update_memory(state.memory, robot, p)
         steps = state.steps + 1

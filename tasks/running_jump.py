@@ -16,7 +16,9 @@ mu at each reset. The paper's reward terms, sign-free with signed weights below:
 - `upright_after_passing`: once the trunk is past the obstacle, how upright it is
   (`posture.uprightness`: 1 level, 1/2 at 20 deg), paid every step: the landing the
   success detector asks for (not one of the paper's terms; see WEIGHTS for why);
-- early termination (falling, tilting over, leaving the lane), with a fixed penalty.
+- early termination (falling, tilting over, leaving the lane), with a fixed penalty;
+  optionally (`touch_ends`) a touch of the obstacle ends the episode too, at no penalty
+  beyond the touch's own cost (see TOUCH_ENDS).
 The policy sees the obstacle's height; only the full observation says where it is.
 Success: the trunk passes the obstacle's far side without any contact with it, lands on
 its feet and stays on them (upright, trunk clear of the ground) for 1 s.
@@ -71,6 +73,18 @@ TOUCH_COST = 1.0  # the first robot-obstacle contact of an episode (see WEIGHTS)
 # parked on the hurdle instead (skills_cpu_probes.json,
 # running_jump_raised_obstacle_contact_cost_0_vs_10). 0 is untested on a GPU.
 CONTACT_COST = 10.0
+# Whether a touch of the obstacle (its top above the floor) ends the episode, with no fall
+# penalty: the `touch_ends` option, off by default (untested in training). In the 15-min
+# H200 collapse (running_jump_gpu_rbar5.5_metrics.jsonl.gz, benchmarks/results/NOTES.md)
+# one 9 mm step took clean clearances from ~60 % to 0 within ~70 iterations at a fixed
+# height, and then the policy stood still. By the weights, once clearing fails every way of
+# going on pays less than standing (~0): a touched run earns its run-up (~1.6) minus the
+# touch (1), the contact (0.1 a step) and, held at the hurdle, a fall (2); at contact cost
+# 0, parking on the hurdle ties with standing (~0.6; the CPU arm parked). Ending the
+# episode at the touch keeps a touched run at ~0.6, above standing still and below a clean
+# jump (~6), and leaves no time at the hurdle to park or fall. Below the floor the hurdle
+# is touched through the sinking feet (1.4-2.3 cm), so those touches do not end it.
+TOUCH_ENDS = False
 
 # the pairs of assets/scene_obstacle.xml the task reads, in this order
 OBSTACLE_PAIRS = GO1.pairs_with("obstacle")  # trunk, 4 feet, 4 calves
@@ -117,7 +131,8 @@ GUIDE = ClampedSpline.through(KNOTS_X)
 @struct.dataclass
 class Params:
     obstacle_height: jax.Array  # m, top of the obstacle above the floor
-    termination_penalty: jax.Array
+    termination_penalty: jax.Array  # the cost of a fall (TERMINATION_PENALTY)
+    touch_ends: jax.Array  # bool: a touch of the obstacle above the floor ends the episode
 
 
 @struct.dataclass
@@ -194,11 +209,27 @@ def reward(
     return weighted_reward(terms, weights, CONTROL_DT)
 
 
-def terminated(robot: RobotState, p: Params) -> jax.Array:
+def fell(robot: RobotState) -> jax.Array:
+    """The trunk is down, tilted over, or out of the lane (around the obstacle)."""
     fallen = trunk_clearance(robot) < 0.0
     tilted = -robot.gravity[2] < jnp.cos(MAX_TILT)
     left_lane = jnp.abs(robot.trunk_pos[1]) > LANE_HALF_WIDTH
     return fallen | tilted | left_lane
+
+
+def ended_by_touch(robot: RobotState, p: Params) -> jax.Array:
+    """With `touch_ends`, the robot touches the obstacle while its top is above the floor."""
+    return p.touch_ends & (p.obstacle_height > 0.0) & (obstacle_contact(robot) > 0.0)
+
+
+def terminated(robot: RobotState, p: Params) -> jax.Array:
+    return fell(robot) | ended_by_touch(robot, p)
+
+
+def termination_penalty(robot: RobotState, p: Params) -> jax.Array:
+    """A fall costs TERMINATION_PENALTY; an episode the touch alone ended costs nothing
+    more (the touch paid `obstacle_first_contact`)."""
+    return jnp.where(fell(robot), p.termination_penalty, 0.0)
 
 
 def init_memory() -> Memory:
@@ -247,10 +278,12 @@ def make(
     obstacle_height: float = 0.40,
     touch_cost: float = TOUCH_COST,
     contact_cost: float = CONTACT_COST,
+    touch_ends: float = float(TOUCH_ENDS),
 ) -> Task:
     """The task with the obstacle's target height (m, at mu = 1), the cost of the
-    episode's first contact with it (return units; 0 leaves the per-step cost alone), and
-    the cost of each second of contact (return units per s; 0 leaves the first contact's)."""
+    episode's first contact with it (return units; 0 leaves the per-step cost alone), the
+    cost of each second of contact (return units per s; 0 leaves the first contact's), and
+    whether a touch ends the episode (1) or not (0; see TOUCH_ENDS)."""
     top = 2 * OBSTACLE_HALF_SIZE[2]
     if not 0.0 < obstacle_height <= top:
         raise ValueError(f"obstacle_height must be in (0, {top:g}] m, got {obstacle_height}")
@@ -258,6 +291,8 @@ def make(
         raise ValueError(f"touch_cost must be in [0, 100], got {touch_cost}")
     if not 0.0 <= contact_cost <= 1000.0:
         raise ValueError(f"contact_cost must be in [0, 1000], got {contact_cost}")
+    if touch_ends not in (0.0, 1.0):
+        raise ValueError(f"touch_ends must be 0 or 1, got {touch_ends}")
     weights = WEIGHTS | {
         "obstacle_first_contact": -touch_cost / CONTROL_DT,
         "obstacle_contact": -contact_cost,
@@ -269,6 +304,7 @@ def make(
                 curriculum.obstacle_height(mu, obstacle_height), jnp.float32
             ),
             termination_penalty=jnp.asarray(TERMINATION_PENALTY, jnp.float32),
+            touch_ends=jnp.asarray(touch_ends == 1.0),
         )
 
     return Task(
@@ -288,6 +324,7 @@ def make(
         params=params,
         reward=functools.partial(reward, weights=weights),
         terminated=terminated,
+        termination_penalty=termination_penalty,
         init_memory=init_memory,
         update_memory=update_memory,
         success=success,
