@@ -73,21 +73,14 @@ TOUCH_COST = 1.0  # the first robot-obstacle contact of an episode (see WEIGHTS)
 # parked on the hurdle instead (skills_cpu_probes.json,
 # running_jump_raised_obstacle_contact_cost_0_vs_10). 0 is untested on a GPU.
 CONTACT_COST = 10.0
-# Whether a touch of the obstacle (its top above the floor) ends the episode, with no fall
-# penalty: the `touch_ends` option, off by default (untested on a GPU). In the 15-min
-# H200 collapse (running_jump_gpu_rbar5.5_metrics.jsonl.gz, benchmarks/results/NOTES.md)
-# one 9 mm step took clean clearances from ~60 % to 0 within ~70 iterations at a fixed
-# height, and then the policy stood still. By the weights, once clearing fails every way of
-# going on pays less than standing (~0): a touched run earns its run-up (~1.6) minus the
-# touch (1), the contact (0.1 a step) and, held at the hurdle, a fall (2); at contact cost
-# 0, parking on the hurdle ties with standing (~0.6; the CPU arm parked). Ending the
-# episode at the touch keeps a touched run at ~0.6, above standing still and below a clean
-# jump (~6), and leaves no time at the hurdle to park or fall. Below the floor the hurdle
-# is touched through the sinking feet (1.4-2.3 cm), so those touches do not end it. On the
-# CPU, with the obstacle raised 7 cm at once, it kept the policy running at the obstacle
-# (where contact costs 10 and 1 stopped it and 0 parked it) and its return rose the most,
-# but in 606 iterations it cleared 1 % (skills_cpu_probes.json,
-# running_jump_raised_obstacle_touch_ends).
+# Whether a touch of the obstacle above the floor ends the episode, at no cost beyond the
+# touch's own (the `touch_ends` option; off by default, untested on a GPU). By the weights,
+# once clearing fails every way of going on pays less than standing still: a run held at
+# the hurdle pays contact and then a fall, and at contact cost 0 parking on it ties with
+# standing. Ended at the touch, a touched run keeps its run-up (~0.6 net), between standing
+# (~0) and a clean jump (~6). The sinking feet touch a hurdle 1.4-2.3 cm under the floor,
+# so only a top above the floor counts. Evidence: benchmarks/results/NOTES.md (the GPU
+# collapse traced; the CPU probe running_jump_raised_obstacle_touch_ends).
 TOUCH_ENDS = False
 
 # the pairs of assets/scene_obstacle.xml the task reads, in this order
