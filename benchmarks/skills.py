@@ -173,8 +173,7 @@ def run_one(spec: str, a: argparse.Namespace) -> dict:
         "final_mu": final_mu,
         "success_rate_at_final_mu": round(mode_at_final_mu, 4),
         "sampled_success_rate": sampled,
-        # the best checkpoint (train.target_score: success at mu = 1, else progress), evaluated
-        # the same
+        # best/ (train.target_score: success at mu = 1, else progress), evaluated the same
         "best": {
             "success_rate": round(best["success_rate"], 4),
             "eval_return": round(best["return"], 3),

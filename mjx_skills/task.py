@@ -71,16 +71,10 @@ class Task:
     # how far from the home pose the policy can reach, which bounds how hard it can push
     action_scale: float = 0.5
     robot: RobotSpec = GO1  # GO1_PLANAR for the 2-D tasks (its scene includes go1_planar.xml)
-    # (robot, params) -> what ending the episode at this step costs, where the cost depends
-    # on why it ended (a running jump's touch against a fall); None: params'
-    # `termination_penalty` whatever the cause
-    termination_penalty: Callable[[RobotState, Params], jax.Array] | None = None
-
-    def penalty(self, robot: RobotState, p: Params) -> jax.Array:
-        """The cost of an episode that `terminated` ends at this step."""
-        if self.termination_penalty is None:
-            return p.termination_penalty
-        return self.termination_penalty(robot, p)
+    # (robot, params) -> the cost of an episode that `terminated` ends at this step; a task
+    # whose endings cost differently by cause (a running jump's touch against a fall) gives
+    # its own; by default params' `termination_penalty` whatever the cause
+    penalty: Callable[[RobotState, Params], jax.Array] = lambda robot, p: p.termination_penalty
 
     def summary(self) -> dict:
         c = self.curriculum

@@ -254,10 +254,16 @@ def target_score(row: dict, r_bar: float) -> tuple[float, float, float] | None:
     (then that return). By the return at mu = 1 alone, the best of a running jump that
     collapsed was a policy standing still after the collapse (skills.json, running_jump
     `best`); by progress it is the last one that held its height."""
-    success, ret = row["eval_mu1/success_rate"], row["eval_mu1/return"]
-    progress = curriculum_progress(row, r_bar)
-    score = (success, ret, progress) if success > 0.0 else (success, progress, ret)
+    score = _ordered(
+        row["eval_mu1/success_rate"], row["eval_mu1/return"], curriculum_progress(row, r_bar)
+    )
     return score if all(math.isfinite(v) for v in score) else None
+
+
+def _ordered(success: float, ret: float, progress: float) -> tuple[float, float, float]:
+    """The score tuple: a policy that succeeds at mu = 1 is next ranked by its return
+    there, one that never does by its curriculum progress."""
+    return (success, ret, progress) if success > 0.0 else (success, progress, ret)
 
 
 def best_score(run_dir: pathlib.Path) -> tuple[float, ...] | None:
@@ -267,10 +273,7 @@ def best_score(run_dir: pathlib.Path) -> tuple[float, ...] | None:
     if not meta or "score" not in meta:
         return None
     score = tuple(meta["score"])
-    if len(score) == 2:
-        success, ret = score
-        return (success, ret, 0.0) if success > 0.0 else (success, 0.0, ret)
-    return score
+    return _ordered(*score, 0.0) if len(score) == 2 else score
 
 
 def _start(

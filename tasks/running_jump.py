@@ -321,7 +321,7 @@ def make(
         params=params,
         reward=functools.partial(reward, weights=weights),
         terminated=terminated,
-        termination_penalty=termination_penalty,
+        penalty=termination_penalty,
         init_memory=init_memory,
         update_memory=update_memory,
         success=success,
