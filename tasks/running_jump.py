@@ -9,7 +9,8 @@ mu at each reset. The paper's reward terms, sign-free with signed weights below:
   trajectory, a clamped cubic spline of height over forward position that rises over the
   obstacle, whose knots follow the obstacle's height (so the robot jumps, instead of
   stopping before the obstacle or pushing through it);
-- `obstacle_contact`: 1 while any robot geom (trunk, feet, calves) touches the obstacle;
+- `obstacle_contact`: 1 while any robot geom (trunk, feet, calves) touches the obstacle
+  (once its top is above the floor: below it, only feet sunk into the floor reach it);
 - `obstacle_first_contact`: 1 at the step of the episode's first such contact, a one-off
   cost (`TOUCH_COST`, the `touch_cost` option) that makes a touched run pay less than a
   clean one (success needs no contact), small enough not to make stopping pay (WEIGHTS);
@@ -73,13 +74,12 @@ TOUCH_COST = 1.0  # the first robot-obstacle contact of an episode (see WEIGHTS)
 # parked on the hurdle instead (skills_cpu_probes.json,
 # running_jump_raised_obstacle_contact_cost_0_vs_10). 0 is untested on a GPU.
 CONTACT_COST = 10.0
-# Whether a touch of the obstacle above the floor ends the episode, at no cost beyond the
+# Whether a touch of the obstacle ends the episode, at no cost beyond the
 # touch's own (the `touch_ends` option; off by default, untested on a GPU). By the weights,
 # once clearing fails every way of going on pays less than standing still: a run held at
 # the hurdle pays contact and then a fall, and at contact cost 0 parking on it ties with
 # standing. Ended at the touch, a touched run keeps its run-up (~0.6 net), between standing
-# (~0) and a clean jump (~6). The sinking feet touch a hurdle 1.4-2.3 cm under the floor,
-# so only a top above the floor counts. Evidence: benchmarks/results/NOTES.md (the GPU
+# (~0) and a clean jump (~6). Evidence: benchmarks/results/NOTES.md (the GPU
 # collapse traced; the CPU probe running_jump_raised_obstacle_touch_ends).
 TOUCH_ENDS = False
 
@@ -129,7 +129,7 @@ GUIDE = ClampedSpline.through(KNOTS_X)
 class Params:
     obstacle_height: jax.Array  # m, top of the obstacle above the floor
     termination_penalty: jax.Array  # the cost of a fall (TERMINATION_PENALTY)
-    touch_ends: jax.Array  # bool: a touch of the obstacle above the floor ends the episode
+    touch_ends: jax.Array  # bool: a touch of the obstacle ends the episode
 
 
 @struct.dataclass
@@ -165,12 +165,16 @@ def trajectory_deviation_l2(robot: RobotState, p: Params) -> jax.Array:
     return jnp.square(robot.trunk_pos[2] - guide_height(p.obstacle_height, robot.trunk_pos[0]))
 
 
-def obstacle_contact(robot: RobotState) -> jax.Array:
-    return jnp.max(robot.contacts[: len(OBSTACLE_PAIRS)])
+def obstacle_contact(robot: RobotState, p: Params) -> jax.Array:
+    """1 while any robot geom touches the obstacle. A top below the floor is under it:
+    what touches it there is a foot sunk into the soft floor (1.4-2.3 cm at times), not
+    a robot that failed to clear it, so nothing counts until the top is above the floor."""
+    touching_it = jnp.max(robot.contacts[: len(OBSTACLE_PAIRS)])
+    return jnp.where(p.obstacle_height > 0.0, touching_it, 0.0)
 
 
-def obstacle_first_contact(robot: RobotState, m: Memory) -> jax.Array:
-    return jnp.where(m.touched, 0.0, obstacle_contact(robot))
+def obstacle_first_contact(robot: RobotState, p: Params, m: Memory) -> jax.Array:
+    return jnp.where(m.touched, 0.0, obstacle_contact(robot, p))
 
 
 def upright_after_passing(robot: RobotState, m: Memory) -> jax.Array:
@@ -199,8 +203,8 @@ def reward(
         "forward_velocity": forward_velocity(robot, MAX_SPEED),
         "joint_torque_l2": joint_torque_l2(robot),
         "trajectory_deviation_l2": trajectory_deviation_l2(robot, p),
-        "obstacle_contact": obstacle_contact(robot),
-        "obstacle_first_contact": obstacle_first_contact(robot, m),
+        "obstacle_contact": obstacle_contact(robot, p),
+        "obstacle_first_contact": obstacle_first_contact(robot, p, m),
         "upright_after_passing": upright_after_passing(robot, m),
     }
     return weighted_reward(terms, weights, CONTROL_DT)
@@ -215,8 +219,8 @@ def fell(robot: RobotState) -> jax.Array:
 
 
 def ended_by_touch(robot: RobotState, p: Params) -> jax.Array:
-    """With `touch_ends`, the robot touches the obstacle while its top is above the floor."""
-    return p.touch_ends & (p.obstacle_height > 0.0) & (obstacle_contact(robot) > 0.0)
+    """With `touch_ends`, the robot touches the obstacle."""
+    return p.touch_ends & (obstacle_contact(robot, p) > 0.0)
 
 
 def terminated(robot: RobotState, p: Params) -> jax.Array:
@@ -246,7 +250,7 @@ def update_memory(m: Memory, robot: RobotState, p: Params) -> Memory:
     landed = m.landed | (passed & feet_on_floor(robot))
     upright = jnp.where(landed & on_feet(robot), m.upright_steps + 1, 0)
     return Memory(
-        touched=m.touched | (obstacle_contact(robot) > 0.0),
+        touched=m.touched | (obstacle_contact(robot, p) > 0.0),
         passed=passed,
         landed=landed,
         upright_steps=upright,

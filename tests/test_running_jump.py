@@ -128,6 +128,21 @@ def test_touching_the_obstacle_is_penalised_and_the_floor_is_not():
     assert parts(robot(contacts=feet_down))["obstacle_contact"] == 0.0
 
 
+@pytest.mark.parametrize("mu, counts", [(0.0, False), (0.1, False), (0.12, True), (1.0, True)])
+def test_an_obstacle_below_the_floor_cannot_be_touched(mu, counts):
+    # tops at -0.05, -0.005, +0.004 and 0.40 m: under the floor, a foot sunk into it
+    # reaches the obstacle, which is neither a cost nor a touch nor a reason to end
+    sunk = robot(contacts=[1, *FEET])
+    terms = parts(sunk, mu=mu)
+    assert terms["obstacle_contact"] == pytest.approx(-10.0 * DT * counts)
+    assert terms["obstacle_first_contact"] == pytest.approx(-RJ.TOUCH_COST * counts)
+    p = RJ.TASK.params(jnp.float32(mu))
+    m = RJ.TASK.update_memory(RJ.TASK.init_memory(), sunk, p)
+    assert bool(m.touched) == counts
+    ends = get_task("running_jump", {"touch_ends": 1.0})
+    assert bool(ends.terminated(sunk, ends.params(jnp.float32(mu)))) == counts
+
+
 def test_only_the_first_contact_with_the_obstacle_costs_the_touch():
     def first(r, **memory):
         return parts(r, **memory)["obstacle_first_contact"]
@@ -203,8 +218,6 @@ def test_with_touch_ends_a_touch_above_the_floor_ends_the_episode_at_the_touch_c
     assert bool(task.terminated(fallen, p))
     assert float(task.penalty(fallen, p)) == RJ.TERMINATION_PENALTY
     assert not bool(task.terminated(robot(contacts=range(len(RJ.OBSTACLE_PAIRS), N_CONTACTS)), p))
-    below = task.params(jnp.float32(0.0))  # top 5 cm under the floor: sunk feet touch it
-    assert not bool(task.terminated(touch, below))
     with pytest.raises(ValueError, match="touch_ends must be 0 or 1"):
         get_task("running_jump", {"touch_ends": 0.5})
 
