@@ -4,8 +4,9 @@ Both GPU runs that collapsed paid ~40 steps of obstacle contact per episode just
 (skills.json, running jump, collapse.contact_per_step). This script puts the robot in the
 home pose on and against the hurdle at the heights where they collapsed (0.274 m and
 0.319 m), holds the home control for 1 s in MuJoCo C, and counts the control steps with a
-robot-obstacle contact and whether the task's own termination fires: a state that stays
-in contact without ending pays the contact cost every step. CPU, seconds; writes
+robot-obstacle contact and whether the task's fall termination fires: a state that stays
+in contact without ending pays the contact cost every step (unless `touch_ends`, now the
+default, ends the episode at the touch). CPU, seconds; writes
 benchmarks/results/hurdle_rest.json and, with --frames, hurdle_rest_frames.png.
 
     python benchmarks/hurdle_rest.py [--frames]
@@ -55,7 +56,7 @@ def rest(m: mujoco.MjModel, height: float, dx: float, dz: float) -> tuple[dict, 
         robot = robot_state(
             index, jnp.asarray(d.qpos), jnp.asarray(d.qvel), jnp.asarray(d.actuator_force)
         )
-        if ended_at is None and bool(rj.TASK.terminated(robot, p)):
+        if ended_at is None and bool(rj.fell(robot)):  # the ending a touch alone leaves on
             ended_at = step
     row = {
         "obstacle_height_m": height,
@@ -106,7 +107,7 @@ def main() -> None:
     result = {
         "what": "the robot in the home pose on or against the running jump's hurdle, home "
         f"control held {SECONDS:g} s (MuJoCo C): control steps in contact with it, and "
-        "whether the task's termination fired",
+        "whether the task's fall termination fired",
         "device": "CPU",
         "command": "python benchmarks/hurdle_rest.py" + (" --frames" if a.frames else ""),
         "rows": rows,
