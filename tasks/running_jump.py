@@ -18,8 +18,8 @@ mu at each reset. The paper's reward terms, sign-free with signed weights below:
   (`posture.uprightness`: 1 level, 1/2 at 20 deg), paid every step: the landing the
   success detector asks for (not one of the paper's terms; see WEIGHTS for why);
 - early termination (falling, tilting over, leaving the lane), with a fixed penalty;
-  optionally (`touch_ends`) a touch of the obstacle ends the episode too, at no penalty
-  beyond the touch's own cost (see TOUCH_ENDS).
+  a touch of the obstacle ends the episode too (`touch_ends`, on by default), at no
+  penalty beyond the touch's own cost (see TOUCH_ENDS).
 The policy sees the obstacle's height; only the full observation says where it is.
 Success: the trunk passes the obstacle's far side without any contact with it, lands on
 its feet and stays on them (upright, trunk clear of the ground) for 1 s.
@@ -74,14 +74,16 @@ TOUCH_COST = 1.0  # the first robot-obstacle contact of an episode (see WEIGHTS)
 # parked on the hurdle instead (skills_cpu_probes.json,
 # running_jump_raised_obstacle_contact_cost_0_vs_10). 0 is untested on a GPU.
 CONTACT_COST = 10.0
-# Whether a touch of the obstacle ends the episode, at no cost beyond the
-# touch's own (the `touch_ends` option; off by default, untested on a GPU). By the weights,
-# once clearing fails every way of going on pays less than standing still: a run held at
-# the hurdle pays contact and then a fall, and at contact cost 0 parking on it ties with
-# standing. Ended at the touch, a touched run keeps its run-up (~0.6 net), between standing
-# (~0) and a clean jump (~6). Evidence: benchmarks/results/NOTES.md (the GPU
-# collapse traced; the CPU probe running_jump_raised_obstacle_touch_ends).
-TOUCH_ENDS = False
+# A touch of the obstacle ends the episode, at no cost beyond the touch's own (the
+# `touch_ends` option; 0 lets it go on, as every GPU run so far did). Success needs no
+# contact, and by the weights, once clearing fails every way of going on pays less than
+# standing still: a run held at the hurdle pays contact and then a fall, and at contact
+# cost 0 parking on it ties with standing. Ended at the touch, a touched run keeps its
+# run-up (~0.6 net), between standing (~0) and a clean jump (~6), and R_bar is passed only
+# by clean clearances. On the CPU from scratch (seed 0), at 1.3 cm above the floor, 31 %
+# of its episodes touched against 78 % and 60 % succeeded against 17 % with touches going
+# on (skills_cpu_probes.json, running_jump_touch_ends_from_scratch; NOTES.md).
+TOUCH_ENDS = True
 
 # the pairs of assets/scene_obstacle.xml the task reads, in this order
 OBSTACLE_PAIRS = GO1.pairs_with("obstacle")  # trunk, 4 feet, 4 calves

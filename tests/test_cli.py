@@ -223,7 +223,7 @@ def test_tasks_json(capsys):
         "obstacle_height": 0.4,
         "touch_cost": 1.0,
         "contact_cost": 10.0,
-        "touch_ends": 0.0,
+        "touch_ends": 1.0,
     }
     assert by_name["locomotion"]["options"] == {}
     assert by_name["backflip"]["action_scale"] == 0.8

@@ -80,7 +80,7 @@ def test_target_height_is_an_option():
         "obstacle_height": 0.40,
         "touch_cost": RJ.TOUCH_COST,
         "contact_cost": RJ.CONTACT_COST,
-        "touch_ends": 0.0,
+        "touch_ends": 1.0,
     }
     task = get_task("running_jump", {"obstacle_height": 0.5})
     assert float(task.params(jnp.float32(1.0)).obstacle_height) == pytest.approx(0.5)
@@ -205,11 +205,12 @@ def test_termination():
     assert bool(RJ.TASK.terminated(robot(y=1.2), p))  # left the lane, around the obstacle
     assert float(p.termination_penalty) == RJ.TERMINATION_PENALTY
     assert float(RJ.TASK.penalty(robot(z=0.05), p)) == RJ.TERMINATION_PENALTY
-    assert not bool(RJ.TASK.terminated(robot(contacts=[1]), p))  # a touch goes on by default
+    goes_on = get_task("running_jump", {"touch_ends": 0.0})
+    assert not bool(goes_on.terminated(robot(contacts=[1]), goes_on.params(jnp.float32(1.0))))
 
 
-def test_with_touch_ends_a_touch_above_the_floor_ends_the_episode_at_the_touch_cost_alone():
-    task = get_task("running_jump", {"touch_ends": 1.0})
+def test_a_touch_ends_the_episode_at_the_touch_cost_alone():
+    task = RJ.TASK  # touch_ends is the default
     p = task.params(jnp.float32(1.0))
     touch = robot(contacts=[1])  # a front foot on the 0.40 m obstacle, standing
     assert bool(task.terminated(touch, p)) and float(task.penalty(touch, p)) == 0.0
