@@ -29,7 +29,7 @@
 # .wp/ to the same warm machine (`bash benchmarks/gpu_skills.sh --carry` keeps each); other
 # wheels in .wp/ (mujoco-warp, playground) are kept the same way and installed with it.
 # Needs the wheels in .wheels/ (bash ../shared/bench/gpu_wheels.sh .wheels) and runs from
-# the repo root. The tree (~31 MB) and .wheels/ (~39 MB) together pass a call's 64 MiB: move
+# the repo root. The tree (~31 MB) and .wheels/ (~37 MB) together pass a call's 64 MiB: move
 # pyopengl and glfw out of .wheels/ (only rendering needs them, and that runs here), which
 # leaves ~66.5 of its 67.1 MB: keep new committed results small (quantised PNGs). The
 # copy there has only the last landed .git under this session's tree: write

@@ -139,8 +139,7 @@ def test_an_obstacle_below_the_floor_cannot_be_touched(mu, counts):
     p = RJ.TASK.params(jnp.float32(mu))
     m = RJ.TASK.update_memory(RJ.TASK.init_memory(), sunk, p)
     assert bool(m.touched) == counts
-    ends = get_task("running_jump", {"touch_ends": 1.0})
-    assert bool(ends.terminated(sunk, ends.params(jnp.float32(mu)))) == counts
+    assert bool(RJ.TASK.terminated(sunk, p)) == counts  # touch_ends is the default
 
 
 def test_only_the_first_contact_with_the_obstacle_costs_the_touch():
