@@ -80,9 +80,8 @@ CONTACT_COST = 10.0
 # standing still: a run held at the hurdle pays contact and then a fall, and at contact
 # cost 0 parking on it ties with standing. Ended at the touch, a touched run keeps its
 # run-up (~0.6 net), between standing (~0) and a clean jump (~6), and R_bar is passed only
-# by clean clearances. On the CPU from scratch (seed 0), at 1.3 cm above the floor, 31 %
-# of its episodes touched against 78 % and 60 % succeeded against 17 % with touches going
-# on (skills_cpu_probes.json, running_jump_touch_ends_from_scratch; NOTES.md).
+# by clean clearances. Evidence: benchmarks/results/NOTES.md (the GPU collapse traced; the
+# CPU probes running_jump_raised_obstacle_touch_ends and _touch_ends_from_scratch).
 TOUCH_ENDS = True
 
 # the pairs of assets/scene_obstacle.xml the task reads, in this order
