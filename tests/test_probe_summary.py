@@ -1,5 +1,6 @@
-"""benchmarks/probe_summary.py: the advances, episode-weighted means and touches per height
-that skills_cpu_probes.json quotes, on hand-built metrics rows; bad input gets exit 2."""
+"""benchmarks/probe_summary.py: the advances, episode-weighted means, per-step reward terms
+and touches per height that skills_cpu_probes.json quotes, on hand-built metrics rows of an
+obstacle task and of a flip; bad input gets exit 2."""
 
 from __future__ import annotations
 
@@ -48,11 +49,49 @@ def test_means_weigh_rows_by_their_episodes():
 
 
 def test_touches_are_read_per_height():
-    by_height = probe_summary.touched_at_each_height(ROWS)
-    assert [h["height_m"] for h in by_height] == [-0.05, 0.01]
+    by_height = probe_summary.at_each_value(ROWS)
+    assert [h["curriculum_value"] for h in by_height] == [-0.05, 0.01]
     assert by_height[0]["training_touched"] == 0.3
     assert by_height[1]["training_touched"] == 0.6  # the empty row 3 does not count
     assert by_height[1]["eval_mode_touched_range"] == [1.0, 1.0]
+
+
+def test_the_return_of_a_touched_and_an_untouched_episode_is_read_off_a_line():
+    # returns on the line 6 - 5 x touched, and a below-floor row off it that must not count
+    rows = [row(i, 0.1, 0.02, 10, t, episode_return=6.0 - 5.0 * t) for i, t in ((1, 0.2), (2, 0.6))]
+    rows.append(row(3, 0.0, -0.01, 10, 0.0, episode_return=-50.0))
+    assert probe_summary.return_against_touched(rows) == {
+        "iterations": 2,
+        "untouched": 6.0,
+        "touched": 1.0,
+    }
+    assert probe_summary.return_against_touched(ROWS) is None  # one row above the floor
+
+
+def test_a_flip_run_reads_its_own_episode_numbers_and_reward_terms():
+    flip = [
+        {
+            "iteration": i,
+            "wall_s": 60.0 * i,
+            "mu": 0.0,
+            "curriculum_value": 45.0,
+            "episodes": n,
+            "episode_return": 2.0,
+            "success_rate": 0.0,
+            "episode/max_rotation": rot,
+            "episode/max_rotation_max": 9.0,  # a twin of the mean: left out
+            "reward/pitch_rate": rate,
+            "loss/policy_dist_max_loc": 1.5,
+        }
+        for i, n, rot, rate in ((1, 10, 2.0, 0.01), (2, 30, 4.0, 0.03))
+    ]
+    (part,) = probe_summary.summary(flip)["stretches"]
+    assert part["episode/max_rotation"] == 3.5  # (2*10 + 4*30) / 40
+    assert "episode/max_rotation_max" not in part
+    assert part["reward_per_step"] == {"pitch_rate": 0.02}  # per iteration, not per episode
+    (wall,) = probe_summary.at_each_value(flip)
+    assert wall == {"curriculum_value": 45.0, "iterations": 2, "training_success": 0.0}
+    assert probe_summary.return_against_touched(flip) is None
 
 
 def test_reads_a_committed_gz_like_a_run_dir(tmp_path):
