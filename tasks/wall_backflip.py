@@ -190,10 +190,16 @@ def update_memory(m: Memory, robot: RobotState, p: Params) -> Memory:
     )
 
 
+def landed_flip(m: Memory) -> jax.Array:
+    """The flip off the wall, landed and held on the feet, with or without help: success
+    but for the help, which is gone only at mu = 1, so before that progress reads here."""
+    flipped = (m.max_rotation >= FULL_TURN) & (m.airborne_rotation >= AIRBORNE_TURN)
+    return m.touched_wall & flipped & m.held
+
+
 def success(m: Memory, robot: RobotState, p: Params, terminated: jax.Array) -> jax.Array:
     unaided = p.assist == 0.0
-    flipped = (m.max_rotation >= FULL_TURN) & (m.airborne_rotation >= AIRBORNE_TURN)
-    return (~terminated) & m.touched_wall & flipped & m.held & unaided
+    return (~terminated) & landed_flip(m) & unaided
 
 
 TASK = Task(
@@ -221,6 +227,7 @@ TASK = Task(
         "max_rotation": m.max_rotation,
         "airborne_rotation": m.airborne_rotation,
         "touched_wall": m.touched_wall.astype(jnp.float32),
+        "landed_flip": landed_flip(m).astype(jnp.float32),
     },
     contact_pairs=WALL_PAIRS + FLOOR_PAIRS,
     place_mocap=place_wall,

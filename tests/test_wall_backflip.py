@@ -176,6 +176,18 @@ def test_what_does_not_count():
     assert not ok and float(m.airborne_rotation) == 0.0
 
 
+def test_a_landed_flip_is_logged_with_the_walls_help_too():
+    """Success needs mu = 1 (no help); the episode's `landed_flip` shows the flips landed
+    before that, and leaves out what does not count for any help."""
+
+    def landed(states) -> float:
+        return float(WB.TASK.episode_stats(play(states, mu=0.0)[1])["landed_flip"])
+
+    assert landed(flip()) == 1.0 and not play(flip(), mu=0.0)[0]
+    for bad in (flip(turn=math.pi), flip(touch=False), flip(hold=40), flip(tumble=True)):
+        assert landed(bad) == 0.0
+
+
 # --- the env ---------------------------------------------------------------------------
 
 
