@@ -79,9 +79,10 @@ CONTACT_COST = 10.0
 # contact, and by the weights, once clearing fails every way of going on pays less than
 # standing still: a run held at the hurdle pays contact and then a fall, and at contact
 # cost 0 parking on it ties with standing. Ended at the touch, a touched run keeps its
-# run-up (~0.6 net), between standing (~0) and a clean jump (~6), and R_bar is passed only
-# by clean clearances. Evidence: benchmarks/results/NOTES.md (the GPU collapse traced; the
-# CPU probes running_jump_raised_obstacle_touch_ends and _touch_ends_from_scratch).
+# run-up, between standing (~0) and a clean jump (~6; the measured pair is under R_bar),
+# and R_bar is passed only by clean clearances. Evidence: benchmarks/results/NOTES.md (the
+# GPU collapse traced; the CPU probes running_jump_raised_obstacle_touch_ends and
+# _touch_ends_from_scratch).
 TOUCH_ENDS = True
 
 # the pairs of assets/scene_obstacle.xml the task reads, in this order
@@ -115,9 +116,10 @@ WEIGHTS = {
 # ~1.8. The rule pools num_envs episodes, falls included (curricula/threshold.py). A
 # 15-min H200 run pooled at 5.5 (fe1c145) reached 0.274 m with 50-64 % of its episodes
 # succeeding, then collapsed to standing still: the pooled rule did not prevent it, so the
-# collapse is not (only) the curriculum outrunning the policy (skills.json). With the
-# first-contact cost, a touched run on its feet earns ~4.7 and a clean one ~6.1, so 5.5 is
-# passed at ~57 % clean clearances or more (an estimate, untested on a GPU). The step of
+# collapse is not (only) the curriculum outrunning the policy (skills.json). With
+# touch_ends a touched episode keeps ~0.2 and an untouched one ~6.25 (a CPU probe's fit,
+# skills_cpu_probes.json), so 5.5 is passed at ~12 % touched episodes or fewer: about the
+# 90 % target's rate, asked at every height (untested on a GPU). The step of
 # 0.02 raises the obstacle 9 mm (0.45 m over 50 advances): a policy that clears one height
 # clears the next with the same motion, scaled slightly.
 THRESHOLD = 5.5
