@@ -11,7 +11,9 @@ terms, sign-free with signed weights below:
 - `landing_upright`: after the full turn, how upright the trunk is (`posture.uprightness`:
   1 level, 1/2 at 20 deg; graded, so a landing pitched back learns to level out);
 - `joint_torque_l2`;
-- early termination (the trunk hits the ground, the robot leaves the lane), fixed penalty.
+- early termination (the trunk hits the ground, the robot leaves the lane): a fixed
+  penalty, or with the `penalty_ramp` option one phased in from 0 over the first stretch
+  of mu, before the wall rises, as the flips' curriculum does.
 The assistive force is a wrench on the trunk (lift and a backward pitching torque),
 applied in a control step when a foot touched the wall in the one before.
 Success: the feet touch the wall, the trunk turns a full 2 pi backwards (at least pi of
@@ -21,6 +23,7 @@ assistive force (only at mu = 1).
 
 from __future__ import annotations
 
+import functools
 import math
 
 import jax
@@ -94,11 +97,15 @@ class Memory:
     held: jax.Array  # HOLD_STEPS reached (bool)
 
 
-def params(mu: jax.Array) -> Params:
+def params(
+    mu: jax.Array, penalty_ramp: float = 0.0, termination_penalty: float = TERMINATION_PENALTY
+) -> Params:
+    stage = curriculum.stage(mu, penalty_ramp)
+    penalty = termination_penalty * curriculum.penalty_scale(mu, penalty_ramp)
     return Params(
-        wall_angle=jnp.deg2rad(curriculum.wall_angle(mu)).astype(jnp.float32),
-        assist=jnp.asarray(curriculum.assist_scale(mu), jnp.float32),
-        termination_penalty=jnp.asarray(TERMINATION_PENALTY, jnp.float32),
+        wall_angle=jnp.deg2rad(curriculum.wall_angle(stage)).astype(jnp.float32),
+        assist=jnp.asarray(curriculum.assist_scale(stage), jnp.float32),
+        termination_penalty=jnp.asarray(penalty, jnp.float32),
     )
 
 
@@ -202,35 +209,55 @@ def success(m: Memory, robot: RobotState, p: Params, terminated: jax.Array) -> j
     return (~terminated) & landed_flip(m) & unaided
 
 
-TASK = Task(
-    name="wall_backflip",
-    description="Run at a wall, flip backwards off it, land on the feet (unaided at mu = 1).",
-    scene="scene_wall.xml",
-    episode_length=EPISODE_LENGTH,
-    curriculum=CurriculumSpec(
-        kind="environment-driven",
-        quantity="wall angle",
-        unit="deg",
-        threshold=THRESHOLD,
-        step=STEP,
-        value=curriculum.wall_angle,
-        also={"assist_force_N": lambda mu: curriculum.assist_scale(mu) * ASSIST_LIFT},
-    ),
-    params=params,
-    reward=reward,
-    terminated=terminated,
-    init_memory=init_memory,
-    update_memory=update_memory,
-    success=success,
-    command=lambda p: jnp.stack([p.wall_angle, p.assist]),
-    episode_stats=lambda m: {
-        "max_rotation": m.max_rotation,
-        "airborne_rotation": m.airborne_rotation,
-        "touched_wall": m.touched_wall.astype(jnp.float32),
-        "landed_flip": landed_flip(m).astype(jnp.float32),
-    },
-    contact_pairs=WALL_PAIRS + FLOOR_PAIRS,
-    place_mocap=place_wall,
-    assist=assist,
-    action_scale=ACTION_SCALE,
-)
+def make(penalty_ramp: float = 0.0, termination_penalty: float = TERMINATION_PENALTY) -> Task:
+    """The task with a first stretch of mu (`penalty_ramp`, a share of it in [0, 0.5]) that
+    phases in the termination penalty from 0 at the easiest wall before the wall rises (0:
+    no ramp, the penalty fixed), and that penalty's full size (return units)."""
+    if not 0.0 <= penalty_ramp <= 0.5:
+        raise ValueError(f"penalty_ramp must be in [0, 0.5], got {penalty_ramp}")
+    if not 0.0 <= termination_penalty <= 100.0:
+        raise ValueError(f"termination_penalty must be in [0, 100], got {termination_penalty}")
+    return Task(
+        name="wall_backflip",
+        description="Run at a wall, flip backwards off it, land on the feet (unaided at mu = 1).",
+        scene="scene_wall.xml",
+        episode_length=EPISODE_LENGTH,
+        curriculum=CurriculumSpec(
+            kind="environment-driven",
+            quantity="wall angle",
+            unit="deg",
+            threshold=THRESHOLD,
+            step=STEP,
+            value=lambda mu: curriculum.wall_angle(curriculum.stage(mu, penalty_ramp)),
+            also={
+                "assist_force_N": lambda mu: (
+                    curriculum.assist_scale(curriculum.stage(mu, penalty_ramp)) * ASSIST_LIFT
+                ),
+                "termination_penalty": lambda mu: (
+                    termination_penalty * curriculum.penalty_scale(mu, penalty_ramp)
+                ),
+            },
+        ),
+        params=functools.partial(
+            params, penalty_ramp=penalty_ramp, termination_penalty=termination_penalty
+        ),
+        reward=reward,
+        terminated=terminated,
+        init_memory=init_memory,
+        update_memory=update_memory,
+        success=success,
+        command=lambda p: jnp.stack([p.wall_angle, p.assist]),
+        episode_stats=lambda m: {
+            "max_rotation": m.max_rotation,
+            "airborne_rotation": m.airborne_rotation,
+            "touched_wall": m.touched_wall.astype(jnp.float32),
+            "landed_flip": landed_flip(m).astype(jnp.float32),
+        },
+        contact_pairs=WALL_PAIRS + FLOOR_PAIRS,
+        place_mocap=place_wall,
+        assist=assist,
+        action_scale=ACTION_SCALE,
+    )
+
+
+TASK = make()

@@ -50,6 +50,33 @@ def test_wall_angle_and_help_follow_mu(mu, angle, help_):
     assert float(also) == pytest.approx(help_ * WB.ASSIST_LIFT, abs=1e-4)
 
 
+@pytest.mark.parametrize(
+    "mu, penalty, angle, help_",
+    [(0.0, 0.0, 45.0, 1.0), (0.1, 5.0, 45.0, 1.0), (0.2, 10.0, 45.0, 1.0), (0.6, 10.0, 90.0, 1.0)]
+    + [(0.8, 10.0, 90.0, 0.5), (1.0, 10.0, 90.0, 0.0)],
+)
+def test_a_penalty_ramp_comes_before_the_wall_rises(mu, penalty, angle, help_):
+    """With penalty_ramp 0.2 the penalty grows to its full 10 over mu 0-0.2 at the 45-deg
+    wall with full help; the wall and the help then follow the rest of mu as without it."""
+    task = WB.make(penalty_ramp=0.2, termination_penalty=10.0)
+    p = task.params(jnp.float32(mu))
+    assert float(p.termination_penalty) == pytest.approx(penalty, abs=1e-5)
+    assert math.degrees(float(p.wall_angle)) == pytest.approx(angle, abs=1e-4)
+    assert float(p.assist) == pytest.approx(help_, abs=1e-6)
+    assert float(task.curriculum.value(jnp.float32(mu))) == pytest.approx(angle, abs=1e-4)
+    logged = task.curriculum.also["termination_penalty"](jnp.float32(mu))
+    assert float(logged) == pytest.approx(penalty, abs=1e-5)
+
+
+def test_without_a_ramp_the_penalty_is_fixed_and_bad_options_are_refused():
+    for mu in (0.0, 0.5, 1.0):
+        assert float(WB.params(jnp.float32(mu)).termination_penalty) == WB.TERMINATION_PENALTY
+    with pytest.raises(ValueError, match="penalty_ramp"):
+        WB.make(penalty_ramp=0.7)
+    with pytest.raises(ValueError, match="termination_penalty"):
+        WB.make(termination_penalty=-1.0)
+
+
 @pytest.mark.parametrize("mu", [0.0, 0.2, 0.5, 1.0])
 def test_the_walls_face_meets_the_floor_at_its_angle(mu):
     p = WB.params(jnp.float32(mu))
