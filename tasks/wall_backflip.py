@@ -15,7 +15,8 @@ terms, sign-free with signed weights below:
   penalty, or with the `penalty_ramp` option one phased in from 0 over the first stretch
   of mu, before the wall rises, as the flips' curriculum does.
 The assistive force is a wrench on the trunk (lift and a backward pitching torque),
-applied in a control step when a foot touched the wall in the one before.
+applied in a control step when a foot touched the wall in the one before; the
+`assist_gain` option scales it at its fullest (it still fades out to none at mu = 1).
 Success: the feet touch the wall, the trunk turns a full 2 pi backwards (at least pi of
 it off the floor), the robot lands on its feet and stays on them 0.5 s, with zero
 assistive force (only at mu = 1).
@@ -83,7 +84,7 @@ ACTION_SCALE = 0.8
 @struct.dataclass
 class Params:
     wall_angle: jax.Array  # rad from the floor
-    assist: jax.Array  # share of the full assistive force, in [0, 1]
+    assist: jax.Array  # the assistive force in units of the full one (ASSIST_*), in [0, gain]
     termination_penalty: jax.Array
 
 
@@ -98,13 +99,16 @@ class Memory:
 
 
 def params(
-    mu: jax.Array, penalty_ramp: float = 0.0, termination_penalty: float = TERMINATION_PENALTY
+    mu: jax.Array,
+    penalty_ramp: float = 0.0,
+    termination_penalty: float = TERMINATION_PENALTY,
+    assist_gain: float = 1.0,
 ) -> Params:
     stage = curriculum.stage(mu, penalty_ramp)
     penalty = termination_penalty * curriculum.penalty_scale(mu, penalty_ramp)
     return Params(
         wall_angle=jnp.deg2rad(curriculum.wall_angle(stage)).astype(jnp.float32),
-        assist=jnp.asarray(curriculum.assist_scale(stage), jnp.float32),
+        assist=jnp.asarray(assist_gain * curriculum.assist_scale(stage), jnp.float32),
         termination_penalty=jnp.asarray(penalty, jnp.float32),
     )
 
@@ -209,14 +213,22 @@ def success(m: Memory, robot: RobotState, p: Params, terminated: jax.Array) -> j
     return (~terminated) & landed_flip(m) & unaided
 
 
-def make(penalty_ramp: float = 0.0, termination_penalty: float = TERMINATION_PENALTY) -> Task:
+def make(
+    penalty_ramp: float = 0.0,
+    termination_penalty: float = TERMINATION_PENALTY,
+    assist_gain: float = 1.0,
+) -> Task:
     """The task with a first stretch of mu (`penalty_ramp`, a share of it in [0, 0.5]) that
     phases in the termination penalty from 0 at the easiest wall before the wall rises (0:
-    no ramp, the penalty fixed), and that penalty's full size (return units)."""
+    no ramp, the penalty fixed), that penalty's full size (return units), and the help at
+    its fullest as a multiple of ASSIST_LIFT and ASSIST_PITCH_TORQUE (`assist_gain`; it
+    still fades to 0 at mu = 1)."""
     if not 0.0 <= penalty_ramp <= 0.5:
         raise ValueError(f"penalty_ramp must be in [0, 0.5], got {penalty_ramp}")
     if not 0.0 <= termination_penalty <= 100.0:
         raise ValueError(f"termination_penalty must be in [0, 100], got {termination_penalty}")
+    if not 0.0 < assist_gain <= 4.0:
+        raise ValueError(f"assist_gain must be in (0, 4], got {assist_gain}")
     return Task(
         name="wall_backflip",
         description="Run at a wall, flip backwards off it, land on the feet (unaided at mu = 1).",
@@ -231,7 +243,9 @@ def make(penalty_ramp: float = 0.0, termination_penalty: float = TERMINATION_PEN
             value=lambda mu: curriculum.wall_angle(curriculum.stage(mu, penalty_ramp)),
             also={
                 "assist_force_N": lambda mu: (
-                    curriculum.assist_scale(curriculum.stage(mu, penalty_ramp)) * ASSIST_LIFT
+                    assist_gain
+                    * curriculum.assist_scale(curriculum.stage(mu, penalty_ramp))
+                    * ASSIST_LIFT
                 ),
                 "termination_penalty": lambda mu: (
                     termination_penalty * curriculum.penalty_scale(mu, penalty_ramp)
@@ -239,7 +253,10 @@ def make(penalty_ramp: float = 0.0, termination_penalty: float = TERMINATION_PEN
             },
         ),
         params=functools.partial(
-            params, penalty_ramp=penalty_ramp, termination_penalty=termination_penalty
+            params,
+            penalty_ramp=penalty_ramp,
+            termination_penalty=termination_penalty,
+            assist_gain=assist_gain,
         ),
         reward=reward,
         terminated=terminated,

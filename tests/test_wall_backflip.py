@@ -105,6 +105,19 @@ def test_help_only_on_the_wall_and_none_at_mu_1():
     assert not np.any(np.asarray(WB.assist(WB.params(jnp.float32(0.0)), jnp.asarray(trunk_only))))
 
 
+def test_a_gain_scales_the_help_which_still_fades_to_none_at_mu_1():
+    on = np.zeros(N)
+    on[list(FEET)] = 1.0
+    task = WB.make(assist_gain=2.0)
+    at = {mu: WB.assist(task.params(jnp.float32(mu)), jnp.asarray(on)) for mu in (0.0, 0.75, 1.0)}
+    np.testing.assert_allclose(at[0.0], [0, 0, 240.0, 0, -80.0, 0])
+    np.testing.assert_allclose(at[0.75], [0, 0, 120.0, 0, -40.0, 0], atol=1e-4)
+    assert not np.any(np.asarray(at[1.0]))
+    assert task.curriculum.also["assist_force_N"](0.0) == pytest.approx(240.0)
+    with pytest.raises(ValueError, match="assist_gain"):
+        WB.make(assist_gain=0.0)
+
+
 def test_registered():
     s = TASKS["wall_backflip"].summary()
     assert s["curriculum"] == "environment-driven: wall angle 45 -> 90 deg"
