@@ -24,12 +24,12 @@
 # GPU memory then grows on demand (no preallocation) so the jobs fit side by side; their
 # times are each other's contention, an upper bound on a run alone.
 # impl=warp needs warp-lang (~150 MB, over one call's carry): split it into pieces
-# warp.0, warp.1, ... (`split -b 36M -d -a 1 WHEEL .wp/warp.`: each beside the ~21 MB
+# warp.0, warp.1, ... (`split -b 36M -d -a 1 WHEEL .wp/warp.`: each beside the ~22 MB
 # tree stays under a call's 64 MiB) and carry one per call in
 # .wp/ to the same warm machine (`bash benchmarks/gpu_skills.sh --carry` keeps each); other
 # wheels in .wp/ (mujoco-warp, playground) are kept the same way and installed with it.
 # Needs the wheels in .wheels/ (bash ../shared/bench/gpu_wheels.sh .wheels) and runs from
-# the repo root. The tree (~21 MB) and .wheels/ (~37 MB) come to ~58 of a call's 64 MiB
+# the repo root. The tree (~22 MB) and .wheels/ (~37 MB) come to ~60 of a call's 64 MiB
 # (67.1 MB): keep new committed results small (quantised PNGs, metrics rounded to 5
 # significant digits, as those committed are). The copy there has only the last landed
 # .git under this session's tree: write `git rev-parse --short HEAD > REVISION` here first

@@ -54,7 +54,9 @@ LANE_HALF_WIDTH = 1.0  # m
 HOLD_STEPS = 50  # 0.5 s on the feet after the turn
 TERMINATION_PENALTY = 2.0
 # Full help: about the robot's weight (125 N) upwards and a backward pitching torque. Half of
-# that only let the robot rear up at the wall (benchmarks/results/skills_cpu_probes.json).
+# that only let the robot rear up at the wall; twice it (assist_gain 2) turned the mode a
+# full 2 pi on average but landed 1 % against 14 % (benchmarks/results/
+# skills_cpu_probes.json, wall_backflip_penalty_ramp_and_assist_gain).
 ASSIST_LIFT = 120.0  # N
 ASSIST_PITCH_TORQUE = 40.0  # N m
 
