@@ -231,6 +231,12 @@ def make(
         raise ValueError(f"termination_penalty must be in [0, 100], got {termination_penalty}")
     if not 0.0 < assist_gain <= 4.0:
         raise ValueError(f"assist_gain must be in (0, 4], got {assist_gain}")
+    task_params = functools.partial(
+        params,
+        penalty_ramp=penalty_ramp,
+        termination_penalty=termination_penalty,
+        assist_gain=assist_gain,
+    )
     return Task(
         name="wall_backflip",
         description="Run at a wall, flip backwards off it, land on the feet (unaided at mu = 1).",
@@ -243,23 +249,12 @@ def make(
             threshold=THRESHOLD,
             step=STEP,
             value=lambda mu: curriculum.wall_angle(curriculum.stage(mu, penalty_ramp)),
-            also={
-                "assist_force_N": lambda mu: (
-                    assist_gain
-                    * curriculum.assist_scale(curriculum.stage(mu, penalty_ramp))
-                    * ASSIST_LIFT
-                ),
-                "termination_penalty": lambda mu: (
-                    termination_penalty * curriculum.penalty_scale(mu, penalty_ramp)
-                ),
+            also={  # read off the params, so the log shows what the envs get
+                "assist_force_N": lambda mu: task_params(mu).assist * ASSIST_LIFT,
+                "termination_penalty": lambda mu: task_params(mu).termination_penalty,
             },
         ),
-        params=functools.partial(
-            params,
-            penalty_ramp=penalty_ramp,
-            termination_penalty=termination_penalty,
-            assist_gain=assist_gain,
-        ),
+        params=task_params,
         reward=reward,
         terminated=terminated,
         init_memory=init_memory,
