@@ -45,7 +45,7 @@ from mjx_skills.tasks.rotation import (
     on_feet_after_turn,
 )
 
-EPISODE_LENGTH = 250  # 2.5 s: the run-up, the flip and 0.5 s on the feet
+EPISODE_SECONDS = 2.5  # the run-up, the flip and 0.5 s on the feet (option episode_seconds)
 WALL_BASE_X = 1.5  # m: where the wall's face meets the floor
 WALL_HALF_SIZE = (0.05, 2.0, 1.0)  # the slab of scene_wall.xml: thickness, width, length
 MAX_SPEED = 3.0  # m/s: running faster at the wall earns no more
@@ -219,18 +219,22 @@ def make(
     penalty_ramp: float = 0.0,
     termination_penalty: float = TERMINATION_PENALTY,
     assist_gain: float = 1.0,
+    episode_seconds: float = EPISODE_SECONDS,
 ) -> Task:
     """The task with a first stretch of mu (`penalty_ramp`, a share of it in [0, 0.5]) that
     phases in the termination penalty from 0 at the easiest wall before the wall rises (0:
-    no ramp, the penalty fixed), that penalty's full size (return units), and the help at
+    no ramp, the penalty fixed), that penalty's full size (return units), the help at
     its fullest as a multiple of ASSIST_LIFT and ASSIST_PITCH_TORQUE (`assist_gain`; it
-    still fades to 0 at mu = 1)."""
+    still fades to 0 at mu = 1), and the episode's length in seconds: on the CPU the first
+    full turns came ~1.8 s in, which leaves a 2.5 s episode little time to land and hold."""
     if not 0.0 <= penalty_ramp <= 0.5:
         raise ValueError(f"penalty_ramp must be in [0, 0.5], got {penalty_ramp}")
     if not 0.0 <= termination_penalty <= 100.0:
         raise ValueError(f"termination_penalty must be in [0, 100], got {termination_penalty}")
     if not 0.0 < assist_gain <= 4.0:
         raise ValueError(f"assist_gain must be in (0, 4], got {assist_gain}")
+    if not 1.5 <= episode_seconds <= 10.0:
+        raise ValueError(f"episode_seconds must be in [1.5, 10], got {episode_seconds}")
     task_params = functools.partial(
         params,
         penalty_ramp=penalty_ramp,
@@ -241,7 +245,7 @@ def make(
         name="wall_backflip",
         description="Run at a wall, flip backwards off it, land on the feet (unaided at mu = 1).",
         scene="scene_wall.xml",
-        episode_length=EPISODE_LENGTH,
+        episode_length=round(episode_seconds / CONTROL_DT),
         curriculum=CurriculumSpec(
             kind="environment-driven",
             quantity="wall angle",

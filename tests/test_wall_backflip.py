@@ -118,6 +118,14 @@ def test_a_gain_scales_the_help_which_still_fades_to_none_at_mu_1():
         WB.make(assist_gain=0.0)
 
 
+def test_the_episode_length_option_is_in_seconds_and_checked():
+    assert WB.make().episode_length == 250
+    assert WB.make(episode_seconds=3.5).episode_length == 350
+    for bad in (1.0, 11.0, float("nan")):
+        with pytest.raises(ValueError, match="episode_seconds"):
+            WB.make(episode_seconds=bad)
+
+
 def test_registered():
     s = TASKS["wall_backflip"].summary()
     assert s["curriculum"] == "environment-driven: wall angle 45 -> 90 deg"
