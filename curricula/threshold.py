@@ -21,6 +21,11 @@ Optionally (`retreat_below`, the paper has none) a window whose mean falls below
 threshold steps mu back down by a step, as legged_gym's terrain levels demote robots that
 fail: a policy that collapses at a height it cannot hold (two 15-min H200 running jumps
 gave up running at 0.27 and 0.32 m and never recovered) meets lower obstacles again.
+Plain, it steps down on every window below it, which can undo the whole curriculum: on the
+CPU it brought a stopped and a parked running-jump policy back to running only after mu
+had fallen to no obstacle at all (benchmarks/results/NOTES.md). A patient retreat
+(`RetreatState`, set up by `init`) steps down only after `patience` failing windows in a
+row, and never more than `depth` steps below the highest mu reached.
 """
 
 from __future__ import annotations
@@ -28,6 +33,17 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 from flax import struct
+
+
+@struct.dataclass
+class RetreatState:
+    """The patient retreat's rule and memory. Only runs that ask for one carry it, so the
+    state of every other run (and its older checkpoints) stays as it was."""
+
+    patience: jax.Array  # int32: failing windows in a row that step mu down
+    depth: jax.Array  # steps below the highest mu reached that mu may fall (inf: to 0)
+    failed_windows: jax.Array  # int32: failing windows in a row so far
+    peak_mu: jax.Array  # the highest mu reached; like mu, () or [num_envs]
 
 
 @struct.dataclass
@@ -39,14 +55,35 @@ class CurriculumState:
     # The window (names kept from when it was one iteration, so older checkpoints restore):
     last_mean_return: jax.Array  # mean return of the window, NaN before any episode
     last_episodes: jax.Array  # episodes in the window; 0 again after each decision
+    retreat: RetreatState | None = None  # None: the plain retreat (or none)
 
 
-def init(threshold: float, step: float, mu: float = 0.0) -> CurriculumState:
+def init(
+    threshold: float,
+    step: float,
+    mu: float = 0.0,
+    retreat_patience: int | None = None,
+    retreat_depth: int | None = None,
+) -> CurriculumState:
+    """The rule's state at `mu`; with `retreat_patience` or `retreat_depth` given, that of a
+    patient retreat (patience 1 and no depth limit, if one is left out)."""
     if not 0.0 <= mu <= 1.0:
         raise ValueError(f"curriculum mu must be in [0, 1], got {mu}")
     if not step > 0.0:
         raise ValueError(f"curriculum step must be > 0, got {step}")
+    if retreat_patience is not None and not retreat_patience >= 1:
+        raise ValueError(f"retreat patience must be >= 1, got {retreat_patience}")
+    if retreat_depth is not None and not retreat_depth >= 1:
+        raise ValueError(f"retreat depth must be >= 1, got {retreat_depth}")
     f32 = lambda x: jnp.asarray(x, jnp.float32)  # noqa: E731
+    retreat = None
+    if retreat_patience is not None or retreat_depth is not None:
+        retreat = RetreatState(
+            patience=jnp.asarray(retreat_patience or 1, jnp.int32),
+            depth=f32(jnp.inf if retreat_depth is None else retreat_depth),
+            failed_windows=jnp.zeros((), jnp.int32),
+            peak_mu=f32(mu),
+        )
     return CurriculumState(
         mu=f32(mu),
         step=f32(step),
@@ -54,6 +91,7 @@ def init(threshold: float, step: float, mu: float = 0.0) -> CurriculumState:
         advances=jnp.zeros((), jnp.int32),
         last_mean_return=f32(jnp.nan),
         last_episodes=f32(0.0),
+        retreat=retreat,
     )
 
 
@@ -66,7 +104,9 @@ def advance(
 ) -> CurriculumState:
     """Add this iteration's finished episodes to the window; once it holds `min_episodes`,
     apply the threshold rule to its mean return and start a new window: above R_bar mu
-    grows by a step; below `retreat_below` (if given) it shrinks by one.
+    grows by a step; below `retreat_below` (if given) it shrinks by one, at once or, with
+    the state's patient retreat, after that many such windows in a row and down to its
+    floor.
 
     `return_sum` and `episodes` are totals over all devices (psum them first), so every
     device takes the same decision. `min_episodes` <= 1 decides on every iteration that
@@ -79,12 +119,31 @@ def advance(
     decide = (episodes > 0) & (count >= min_episodes)
     passed = decide & (mean_return > state.threshold) & jnp.any(state.mu < 1.0)
     mu = jnp.where(passed, jnp.minimum(1.0, state.mu + state.step), state.mu)
+    retreat = state.retreat
     if retreat_below is not None:  # static: the paper's rule compiles without it
-        failed = decide & (mean_return < retreat_below) & jnp.any(state.mu > 0.0)
-        mu = jnp.where(failed, jnp.maximum(0.0, state.mu - state.step), mu)
+        failed = decide & (mean_return < retreat_below)
+        if retreat is None:
+            mu = jnp.where(failed & jnp.any(mu > 0.0), jnp.maximum(0.0, mu - state.step), mu)
+        else:
+            mu, retreat = _patient_retreat(retreat, mu, state.step, decide, failed)
+    if retreat is not None:
+        retreat = retreat.replace(peak_mu=jnp.maximum(retreat.peak_mu, mu))
     return state.replace(
         mu=mu,
         advances=state.advances + passed.astype(jnp.int32),
         last_mean_return=jnp.where(count > 0, mean_return, state.last_mean_return),
         last_episodes=jnp.where(decide, 0.0, count).astype(jnp.float32),
+        retreat=retreat,
     )
+
+
+def _patient_retreat(
+    r: RetreatState, mu: jax.Array, step: jax.Array, decide: jax.Array, failed: jax.Array
+) -> tuple[jax.Array, RetreatState]:
+    """mu one step down once `r.patience` windows in a row failed, but not below the floor
+    (`r.depth` steps under the peak; a mu already under it stays), and the streak's count."""
+    streak = jnp.where(decide, jnp.where(failed, r.failed_windows + 1, 0), r.failed_windows)
+    down = failed & (streak >= r.patience)
+    floor = jnp.maximum(0.0, r.peak_mu - r.depth * step)
+    mu = jnp.where(down, jnp.maximum(mu - step, jnp.minimum(floor, mu)), mu)
+    return mu, r.replace(failed_windows=jnp.where(down, 0, streak).astype(jnp.int32))

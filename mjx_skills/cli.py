@@ -163,6 +163,20 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="R",
         help="a window's mean return below R steps mu back down (default: never)",
     )
+    t.add_argument(
+        "--curriculum-retreat-patience",
+        type=_positive_int,
+        dest="curriculum_retreat_patience",
+        metavar="K",
+        help="with --curriculum-retreat: step down only after K such windows in a row",
+    )
+    t.add_argument(
+        "--curriculum-retreat-depth",
+        type=_positive_int,
+        dest="curriculum_retreat_depth",
+        metavar="D",
+        help="with --curriculum-retreat: never more than D steps under the highest mu reached",
+    )
     t.add_argument("--devices", type=_positive_int, help="use the first N local devices")
     t.add_argument(
         "--task-option",
@@ -314,6 +328,8 @@ def _train_config(args):
         "curriculum_step": args.curriculum_step,
         "curriculum_window": args.curriculum_window,
         "curriculum_retreat": args.curriculum_retreat,
+        "curriculum_retreat_patience": args.curriculum_retreat_patience,
+        "curriculum_retreat_depth": args.curriculum_retreat_depth,
         "max_minutes": args.max_minutes,
     }
     if args.resume is not None:

@@ -16,6 +16,7 @@ from mjx_skills.env import EnvConfig
 from mjx_skills.ppo import PPOConfig
 
 MAX_CURRICULUM_WINDOW = 100.0  # episodes per env per decision
+MAX_RETREAT_WINDOWS = 1000  # a patient retreat's patience and depth (windows, steps)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -44,6 +45,12 @@ class TrainConfig:
     # a window's mean return below this steps mu back down (None: mu never goes down; the
     # paper's rule); below R_bar, or mu would climb and fall on the same returns
     curriculum_retreat: float | None = None
+    # a patient retreat (None, None: the plain one): mu steps down only after this many
+    # windows below it in a row, and never more than `depth` steps under the highest mu
+    # reached (None: down to 0), so a collapse meets lower obstacles without the whole
+    # curriculum undone (curricula/threshold.py)
+    curriculum_retreat_patience: int | None = None
+    curriculum_retreat_depth: int | None = None
     ppo: PPOConfig = PPOConfig()
     env: EnvConfig = EnvConfig()
 
@@ -103,6 +110,16 @@ class TrainConfig:
             if not (math.isfinite(retreat) and retreat < r_bar):
                 raise ValueError(
                     f"curriculum retreat must be finite and below R_bar ({r_bar:g}), got {retreat}"
+                )
+        for name in ("patience", "depth"):
+            value = getattr(self, f"curriculum_retreat_{name}")
+            if value is None:
+                continue
+            if retreat is None:
+                raise ValueError(f"curriculum retreat {name} needs a curriculum retreat (R)")
+            if not 1 <= value <= MAX_RETREAT_WINDOWS:
+                raise ValueError(
+                    f"curriculum retreat {name} must be in 1..{MAX_RETREAT_WINDOWS}, got {value}"
                 )
         self.ppo.validate(num_devices)
         self.env.validate()

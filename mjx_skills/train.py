@@ -71,6 +71,8 @@ class Run:
             c.curriculum_r_bar(),
             spec.step if c.curriculum_step is None else c.curriculum_step,
             c.mu_init,
+            c.curriculum_retreat_patience,
+            c.curriculum_retreat_depth,
         )
         state = ppo.init_train_state(
             self.env, self.networks, self.optimizer, c.ppo, curriculum, jax.random.PRNGKey(c.seed)
@@ -326,10 +328,20 @@ def _save(
 
 def curriculum_row(spec, curriculum: threshold.CurriculumState) -> dict:
     """mu, the curriculum value in task units (also under its quantity's name, e.g.
-    target_speed, and any further values the task declares) and the rule's window."""
+    target_speed, and any further values the task declares), the rule's window and, with
+    a patient retreat, its streak of failing windows and the peak mu."""
     mu = float(np.mean(curriculum.mu))
     value = float(spec.value(mu))
     window = float(curriculum.last_mean_return)  # what the rule compares with R_bar
+    r = curriculum.retreat
+    retreat = (
+        {}
+        if r is None
+        else {
+            "retreat_failed_windows": int(r.failed_windows),
+            "peak_mu": float(np.mean(r.peak_mu)),
+        }
+    )
     return {
         "mu": mu,
         "curriculum_value": value,
@@ -337,6 +349,7 @@ def curriculum_row(spec, curriculum: threshold.CurriculumState) -> dict:
         **{k: float(f(mu)) for k, f in spec.also.items()},  # e.g. assist_force_N
         "curriculum_return": window if math.isfinite(window) else None,
         "curriculum_episodes": float(curriculum.last_episodes),
+        **retreat,
     }
 
 

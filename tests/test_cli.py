@@ -77,6 +77,15 @@ def tiny_run_dir(path, **fields):
             "retreat must be finite and below R_bar (5.5)",
         ),
         (["locomotion", "--curriculum-retreat", "nan"], "--curriculum-retreat"),
+        (["running_jump", "--curriculum-retreat-patience", "3"], "needs a curriculum retreat"),
+        (
+            ["running_jump", "--curriculum-retreat", "3", "--curriculum-retreat-depth", "0"],
+            "--curriculum-retreat-depth",
+        ),
+        (
+            ["running_jump", "--curriculum-retreat", "3", "--curriculum-retreat-patience", "1001"],
+            "patience must be in 1..1000",
+        ),
         (["backflip", "--entropy-cost-final", "-1"], "entropy_cost_final must be in [0, 1]"),
         (["backflip", "--entropy-cost-final", "nan"], "--entropy-cost-final"),
         (["backflip", "--entropy-cost", "-0.1"], "entropy_cost must be >= 0"),

@@ -229,3 +229,85 @@ def test_retreat_per_env_mu(advance):
     np.testing.assert_array_equal(
         np.asarray(s2.mu), np.maximum(f32(0.0), np.asarray(s.mu) - f32(STEP))
     )
+
+
+# --- a patient retreat -----------------------------------------------------------------
+
+
+def _climbed(patience=None, depth=None, advances=6):
+    """A patient state that has climbed `advances` steps from 0 (peak = its mu)."""
+    s = threshold.init(THRESHOLD, STEP, retreat_patience=patience, retreat_depth=depth)
+    for _ in range(advances):
+        s = _call(threshold.advance, s, 5.0, 4, retreat_below=RETREAT)
+    return s
+
+
+def test_a_patient_retreat_is_only_in_the_state_of_runs_that_ask_for_one():
+    assert threshold.init(THRESHOLD, STEP).retreat is None
+    r = threshold.init(THRESHOLD, STEP, mu=0.4, retreat_patience=3).retreat
+    assert (int(r.patience), float(r.depth), int(r.failed_windows)) == (3, np.inf, 0)
+    assert float(r.peak_mu) == pytest.approx(0.4)
+    r = threshold.init(THRESHOLD, STEP, retreat_depth=2).retreat
+    assert (int(r.patience), float(r.depth)) == (1, 2.0)
+    for bad in ({"retreat_patience": 0}, {"retreat_depth": 0}):
+        with pytest.raises(ValueError, match="retreat"):
+            threshold.init(THRESHOLD, STEP, **bad)
+
+
+def test_patience_steps_down_only_after_that_many_failing_windows_in_a_row(advance):
+    s = _climbed(patience=3)
+    top = float(s.mu)
+    assert top == pytest.approx(6 * STEP) and float(s.retreat.peak_mu) == top
+    for n in (1, 2):
+        s = _call(advance, s, -3.0, 4, retreat_below=RETREAT)
+        assert (float(s.mu), int(s.retreat.failed_windows)) == (top, n)
+    s = _call(advance, s, 2.0, 4, retreat_below=RETREAT)  # between: the streak is broken
+    assert (float(s.mu), int(s.retreat.failed_windows)) == (top, 0)
+    for _ in range(2):
+        s = _call(advance, s, -3.0, 4, retreat_below=RETREAT)
+    assert float(s.mu) == top
+    s = _call(advance, s, -3.0, 4, retreat_below=RETREAT)  # the third in a row
+    assert float(s.mu) == f32(top) - f32(STEP)
+    assert int(s.retreat.failed_windows) == 0  # and the count starts again
+    assert float(s.retreat.peak_mu) == top  # the peak stays where it was
+
+
+def test_a_half_window_is_no_failing_window(advance):
+    s = _climbed(patience=2)
+    top = float(s.mu)
+    for _ in range(3):  # three half windows: one decision
+        s = _call(advance, s, -3.0, 4, min_episodes=8, retreat_below=RETREAT)
+    assert (float(s.mu), int(s.retreat.failed_windows)) == (top, 1)
+    s = _call(advance, s, -3.0, 4, min_episodes=8, retreat_below=RETREAT)
+    assert float(s.mu) == pytest.approx(top - STEP)
+
+
+def test_depth_stops_the_retreat_that_many_steps_under_the_peak(advance):
+    s = _climbed(depth=2)
+    top = float(s.mu)
+    for _ in range(5):
+        s = _call(advance, s, -3.0, 4, retreat_below=RETREAT)
+    assert float(s.mu) == pytest.approx(top - 2 * STEP)
+    # a policy that recovers climbs from there, and a new peak moves the floor up
+    for _ in range(4):
+        s = _call(advance, s, 5.0, 4, retreat_below=RETREAT)
+    assert float(s.retreat.peak_mu) == pytest.approx(top + 2 * STEP)
+    for _ in range(5):
+        s = _call(advance, s, -3.0, 4, retreat_below=RETREAT)
+    assert float(s.mu) == pytest.approx(top)
+
+
+def test_a_mu_already_under_the_floor_is_not_raised(advance):
+    s = _climbed(depth=1).replace(mu=jnp.float32(0.0))  # e.g. forked down to no obstacle
+    s = _call(advance, s, -3.0, 4, retreat_below=RETREAT)
+    assert float(s.mu) == 0.0
+
+
+def test_patience_1_without_depth_is_the_plain_retreat(advance):
+    plain = threshold.init(THRESHOLD, STEP)
+    patient = threshold.init(THRESHOLD, STEP, retreat_patience=1)
+    for mean in (5.0, 5.0, -3.0, 2.0, -3.0, -3.0, -3.0):
+        plain = _call(advance, plain, mean, 4, retreat_below=RETREAT)
+        patient = _call(advance, patient, mean, 4, retreat_below=RETREAT)
+        assert float(patient.mu) == float(plain.mu)
+    assert float(plain.mu) == 0.0

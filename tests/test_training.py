@@ -38,7 +38,7 @@ from mjx_skills.checkpoint import CheckpointError
 from mjx_skills.config import PRESETS, override
 from mjx_skills.evaluate import load_run
 from mjx_skills.tasks import get_task
-from mjx_skills.train import Run, best_score, target_score, train
+from mjx_skills.train import Run, best_score, curriculum_row, target_score, train
 
 # Damaged checkpoints make orbax's background callbacks raise "Event loop is closed"
 # (test_damaged_checkpoint_restores_quietly); pytest would report each as a warning.
@@ -430,10 +430,22 @@ def test_curriculum_retreat_steps_mu_down_inside_the_iteration(cfg):
         env_state=state.env_state.replace(steps=near_end, mu=jnp.full(n, 0.5, jnp.float32)),
         curriculum=threshold.init(threshold=2e9, step=0.25, mu=0.5),
     )
+    start = jax.tree.map(np.array, state)  # a copy: the iteration donates its input
     state, metrics = run.iteration(ppo.shard_state(state, run.mesh))
     assert float(metrics["episodes"]) == n
     assert float(state.curriculum.mu) == 0.25
     assert int(state.curriculum.advances) == 0
+
+    # a patient retreat (patience 3) with two failing windows behind it steps down on
+    # this third one, and its row in metrics.jsonl shows the streak and the peak
+    patient = threshold.init(threshold=2e9, step=0.25, mu=0.75, retreat_patience=3)
+    patient = patient.replace(mu=jnp.float32(0.5))
+    patient = patient.replace(retreat=patient.retreat.replace(failed_windows=jnp.int32(2)))
+    state, _ = run.iteration(ppo.shard_state(start.replace(curriculum=patient), run.mesh))
+    after = jax.device_get(state.curriculum)
+    assert (float(after.mu), int(after.retreat.failed_windows)) == (0.25, 0)
+    row = curriculum_row(run.env.task.curriculum, after)
+    assert (row["mu"], row["retreat_failed_windows"], row["peak_mu"]) == (0.25, 0, 0.75)
 
 
 def test_entropy_cost_follows_mu_when_a_final_one_is_set():
