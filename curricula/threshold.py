@@ -37,8 +37,9 @@ from flax import struct
 
 @struct.dataclass
 class RetreatState:
-    """The patient retreat's rule and memory. Only runs that ask for one carry it, so the
-    state of every other run (and its older checkpoints) stays as it was."""
+    """The patient retreat's rule and memory. Only runs that ask for one carry it (in a
+    `PatientCurriculumState`), so the state of every other run stays as it was and their
+    older checkpoints restore (a field of None would change the saved tree)."""
 
     patience: jax.Array  # int32: failing windows in a row that step mu down
     depth: jax.Array  # steps below the highest mu reached that mu may fall (inf: to 0)
@@ -55,7 +56,18 @@ class CurriculumState:
     # The window (names kept from when it was one iteration, so older checkpoints restore):
     last_mean_return: jax.Array  # mean return of the window, NaN before any episode
     last_episodes: jax.Array  # episodes in the window; 0 again after each decision
-    retreat: RetreatState | None = None  # None: the plain retreat (or none)
+
+
+@struct.dataclass
+class PatientCurriculumState(CurriculumState):
+    """The rule's state with a patient retreat."""
+
+    retreat: RetreatState
+
+
+def patient_retreat(state: CurriculumState) -> RetreatState | None:
+    """The state's patient retreat; None for the paper's rule or the plain retreat."""
+    return state.retreat if isinstance(state, PatientCurriculumState) else None
 
 
 def init(
@@ -76,23 +88,23 @@ def init(
     if retreat_depth is not None and not retreat_depth >= 1:
         raise ValueError(f"retreat depth must be >= 1, got {retreat_depth}")
     f32 = lambda x: jnp.asarray(x, jnp.float32)  # noqa: E731
-    retreat = None
-    if retreat_patience is not None or retreat_depth is not None:
-        retreat = RetreatState(
-            patience=jnp.asarray(retreat_patience or 1, jnp.int32),
-            depth=f32(jnp.inf if retreat_depth is None else retreat_depth),
-            failed_windows=jnp.zeros((), jnp.int32),
-            peak_mu=f32(mu),
-        )
-    return CurriculumState(
+    state = CurriculumState(
         mu=f32(mu),
         step=f32(step),
         threshold=f32(threshold),
         advances=jnp.zeros((), jnp.int32),
         last_mean_return=f32(jnp.nan),
         last_episodes=f32(0.0),
-        retreat=retreat,
     )
+    if retreat_patience is None and retreat_depth is None:
+        return state
+    retreat = RetreatState(
+        patience=jnp.asarray(retreat_patience or 1, jnp.int32),
+        depth=f32(jnp.inf if retreat_depth is None else retreat_depth),
+        failed_windows=jnp.zeros((), jnp.int32),
+        peak_mu=f32(mu),
+    )
+    return PatientCurriculumState(**vars(state), retreat=retreat)
 
 
 def advance(
@@ -119,22 +131,22 @@ def advance(
     decide = (episodes > 0) & (count >= min_episodes)
     passed = decide & (mean_return > state.threshold) & jnp.any(state.mu < 1.0)
     mu = jnp.where(passed, jnp.minimum(1.0, state.mu + state.step), state.mu)
-    retreat = state.retreat
+    retreat = patient_retreat(state)
     if retreat_below is not None:  # static: the paper's rule compiles without it
         failed = decide & (mean_return < retreat_below)
         if retreat is None:
             mu = jnp.where(failed & jnp.any(mu > 0.0), jnp.maximum(0.0, mu - state.step), mu)
         else:
             mu, retreat = _patient_retreat(retreat, mu, state.step, decide, failed)
-    if retreat is not None:
-        retreat = retreat.replace(peak_mu=jnp.maximum(retreat.peak_mu, mu))
-    return state.replace(
+    state = state.replace(
         mu=mu,
         advances=state.advances + passed.astype(jnp.int32),
         last_mean_return=jnp.where(count > 0, mean_return, state.last_mean_return),
         last_episodes=jnp.where(decide, 0.0, count).astype(jnp.float32),
-        retreat=retreat,
     )
+    if retreat is None:
+        return state
+    return state.replace(retreat=retreat.replace(peak_mu=jnp.maximum(retreat.peak_mu, mu)))
 
 
 def _patient_retreat(

@@ -333,7 +333,7 @@ def curriculum_row(spec, curriculum: threshold.CurriculumState) -> dict:
     mu = float(np.mean(curriculum.mu))
     value = float(spec.value(mu))
     window = float(curriculum.last_mean_return)  # what the rule compares with R_bar
-    r = curriculum.retreat
+    r = threshold.patient_retreat(curriculum)
     retreat = (
         {}
         if r is None

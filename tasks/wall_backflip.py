@@ -225,8 +225,9 @@ def make(
     phases in the termination penalty from 0 at the easiest wall before the wall rises (0:
     no ramp, the penalty fixed), that penalty's full size (return units), the help at
     its fullest as a multiple of ASSIST_LIFT and ASSIST_PITCH_TORQUE (`assist_gain`; it
-    still fades to 0 at mu = 1), and the episode's length in seconds: on the CPU the first
-    full turns came ~1.8 s in, which leaves a 2.5 s episode little time to land and hold."""
+    still fades to 0 at mu = 1), and the episode's length in seconds (the first full turns
+    come ~1.8 s in; on the CPU 3.5 s landed no more of them than 2.5 s: benchmarks/results/
+    skills_cpu_probes.json, wall_backflip_episode_3.5s)."""
     if not 0.0 <= penalty_ramp <= 0.5:
         raise ValueError(f"penalty_ramp must be in [0, 0.5], got {penalty_ramp}")
     if not 0.0 <= termination_penalty <= 100.0:

@@ -243,7 +243,12 @@ def _climbed(patience=None, depth=None, advances=6):
 
 
 def test_a_patient_retreat_is_only_in_the_state_of_runs_that_ask_for_one():
-    assert threshold.init(THRESHOLD, STEP).retreat is None
+    """Every other run's state has the fields it had before the patient retreat came, and
+    none more (a field of None changes the saved tree: older checkpoints would not restore)."""
+    plain = threshold.init(THRESHOLD, STEP)
+    names = [p[0].name for p, _ in jax.tree_util.tree_flatten_with_path(plain)[0]]
+    assert names == ["mu", "step", "threshold", "advances", "last_mean_return", "last_episodes"]
+    assert threshold.patient_retreat(plain) is None
     r = threshold.init(THRESHOLD, STEP, mu=0.4, retreat_patience=3).retreat
     assert (int(r.patience), float(r.depth), int(r.failed_windows)) == (3, np.inf, 0)
     assert float(r.peak_mu) == pytest.approx(0.4)
