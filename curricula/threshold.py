@@ -134,8 +134,8 @@ def advance(
     retreat = patient_retreat(state)
     if retreat_below is not None:  # static: the paper's rule compiles without it
         failed = decide & (mean_return < retreat_below)
-        if retreat is None:
-            mu = jnp.where(failed & jnp.any(mu > 0.0), jnp.maximum(0.0, mu - state.step), mu)
+        if retreat is None:  # the plain retreat: every failing window, down to 0
+            mu = _step_down(mu, state.step, failed, floor=0.0)
         else:
             mu, retreat = _patient_retreat(retreat, mu, state.step, decide, failed)
     state = state.replace(
@@ -153,9 +153,14 @@ def _patient_retreat(
     r: RetreatState, mu: jax.Array, step: jax.Array, decide: jax.Array, failed: jax.Array
 ) -> tuple[jax.Array, RetreatState]:
     """mu one step down once `r.patience` windows in a row failed, but not below the floor
-    (`r.depth` steps under the peak; a mu already under it stays), and the streak's count."""
+    `r.depth` steps under the peak, and the streak's count."""
     streak = jnp.where(decide, jnp.where(failed, r.failed_windows + 1, 0), r.failed_windows)
     down = failed & (streak >= r.patience)
     floor = jnp.maximum(0.0, r.peak_mu - r.depth * step)
-    mu = jnp.where(down, jnp.maximum(mu - step, jnp.minimum(floor, mu)), mu)
+    mu = _step_down(mu, step, down, floor)
     return mu, r.replace(failed_windows=jnp.where(down, 0, streak).astype(jnp.int32))
+
+
+def _step_down(mu: jax.Array, step: jax.Array, down: jax.Array, floor) -> jax.Array:
+    """mu one step lower where `down`, but not under `floor` (a mu already under it stays)."""
+    return jnp.where(down, jnp.maximum(mu - step, jnp.minimum(floor, mu)), mu)
