@@ -333,24 +333,21 @@ def curriculum_row(spec, curriculum: threshold.CurriculumState) -> dict:
     mu = float(np.mean(curriculum.mu))
     value = float(spec.value(mu))
     window = float(curriculum.last_mean_return)  # what the rule compares with R_bar
-    r = threshold.patient_retreat(curriculum)
-    retreat = (
-        {}
-        if r is None
-        else {
-            "retreat_failed_windows": int(r.failed_windows),
-            "peak_mu": float(np.mean(r.peak_mu)),
-        }
-    )
-    return {
+    row = {
         "mu": mu,
         "curriculum_value": value,
         spec.quantity.replace(" ", "_"): value,
         **{k: float(f(mu)) for k, f in spec.also.items()},  # e.g. assist_force_N
         "curriculum_return": window if math.isfinite(window) else None,
         "curriculum_episodes": float(curriculum.last_episodes),
-        **retreat,
     }
+    r = threshold.patient_retreat(curriculum)
+    if r is not None:
+        row |= {
+            "retreat_failed_windows": int(r.failed_windows),
+            "peak_mu": float(np.mean(r.peak_mu)),
+        }
+    return row
 
 
 def train(
