@@ -1,7 +1,7 @@
 """Fork a run at its newest (or best) checkpoint into a new run dir, with the curriculum moved to
-another mu, task options changed and/or the curriculum's retreat set, so two arms continue
-from the same policy and differ only in what was changed (`mjx-skills train --resume NEW`
-then runs one).
+another mu, task options changed and/or the curriculum's retreat set (plain or patient), so
+two arms continue from the same policy and differ only in what was changed (`mjx-skills
+train --resume NEW` then runs one).
 
 `--resume` refuses a changed config, by design; probes that ask "what does this policy do
 when the obstacle is suddenly higher, with contact cost A or B?" need exactly that change,
@@ -13,6 +13,12 @@ might have held it.
 
   python benchmarks/fork_run.py SRC DST [--best] [--mu 0.3] [--task-option contact_cost=10]
                                         [--curriculum-retreat 3.0]
+                                        [--curriculum-retreat-patience 5]
+                                        [--curriculum-retreat-depth 3]
+
+A patience or depth given starts the patient retreat afresh at the fork: no failing window
+yet, the highest mu reached the mu it continues at (curricula/threshold.py,
+with_patient_retreat); left out, the source's retreat carries on as it was.
 """
 
 from __future__ import annotations
@@ -28,6 +34,7 @@ import jax.numpy as jnp
 
 from mjx_skills import checkpoint, logs
 from mjx_skills.cli import parse_task_option
+from mjx_skills.curricula import threshold
 from mjx_skills.train import Run, RunDirError, load_run_config
 
 
@@ -38,6 +45,8 @@ def fork(
     options: dict,
     retreat: float | None = None,
     best: bool = False,
+    patience: int | None = None,
+    depth: int | None = None,
 ) -> dict:
     """Write DST and return what it starts from: iteration, mu before and after, options."""
     if mu is not None and not 0.0 <= mu <= 1.0:
@@ -59,7 +68,17 @@ def fork(
     changes = {"task_options": new_options}
     if retreat is not None:
         changes["curriculum_retreat"] = retreat
+    if patience is not None or depth is not None:
+        keep = lambda new, old: old if new is None else new  # noqa: E731
+        changes["curriculum_retreat_patience"] = keep(patience, config.curriculum_retreat_patience)
+        changes["curriculum_retreat_depth"] = keep(depth, config.curriculum_retreat_depth)
     new_run = Run.build(dataclasses.replace(config, **changes))  # validates the changes
+    if patience is not None or depth is not None:
+        c = new_run.config
+        patient = threshold.with_patient_retreat(
+            state.curriculum, c.curriculum_retreat_patience, c.curriculum_retreat_depth
+        )
+        state = state.replace(curriculum=patient)
 
     dst.mkdir(parents=True)
     (dst / logs.CONFIG).write_text(json.dumps(new_run.config.to_dict(), indent=2) + "\n")
@@ -74,6 +93,8 @@ def fork(
         "mu_after": old_mu if mu is None else mu,
         "task_options": dict(new_options),
         "curriculum_retreat": new_run.config.curriculum_retreat,
+        "curriculum_retreat_patience": new_run.config.curriculum_retreat_patience,
+        "curriculum_retreat_depth": new_run.config.curriculum_retreat_depth,
     }
 
 
@@ -87,13 +108,31 @@ def main() -> None:
     parser.add_argument(
         "--curriculum-retreat", type=float, metavar="R", help="step mu down below this return"
     )
+    parser.add_argument(
+        "--curriculum-retreat-patience", type=int, metavar="K", help="after K such windows in a row"
+    )
+    parser.add_argument(
+        "--curriculum-retreat-depth",
+        type=int,
+        metavar="D",
+        help="never more than D steps under the highest mu",
+    )
     args = parser.parse_args()
     if args.dst.exists():  # checked here: a failed fork removes DST, so it must be new
         problem = f"{args.dst} exists; pick a new run dir"
     else:
         options = dict(args.task_option)
         try:
-            started = fork(args.src, args.dst, args.mu, options, args.curriculum_retreat, args.best)
+            started = fork(
+                args.src,
+                args.dst,
+                args.mu,
+                options,
+                args.curriculum_retreat,
+                args.best,
+                args.curriculum_retreat_patience,
+                args.curriculum_retreat_depth,
+            )
             print(json.dumps(started))
             return
         except (checkpoint.CheckpointError, RunDirError, OSError, ValueError) as e:

@@ -30,6 +30,8 @@ row, and never more than `depth` steps below the highest mu reached.
 
 from __future__ import annotations
 
+import dataclasses
+
 import jax
 import jax.numpy as jnp
 from flax import struct
@@ -105,6 +107,18 @@ def init(
         peak_mu=f32(mu),
     )
     return PatientCurriculumState(**vars(state), retreat=retreat)
+
+
+def with_patient_retreat(
+    state: CurriculumState, patience: int | None, depth: int | None
+) -> PatientCurriculumState:
+    """`state` (of any kind) with a new patient retreat: its mu and window kept, no failing
+    window yet and the peak at the current mu, as a run started there would have them (a
+    fork of a run into an arm that retreats patiently: benchmarks/fork_run.py)."""
+    fresh = init(float(state.threshold), float(state.step), 0.0, patience or 1, depth)
+    retreat = fresh.retreat.replace(peak_mu=jnp.asarray(state.mu, jnp.float32))
+    plain = {f.name: getattr(state, f.name) for f in dataclasses.fields(CurriculumState)}
+    return PatientCurriculumState(**plain, retreat=retreat)
 
 
 def advance(

@@ -371,6 +371,16 @@ def test_a_forked_run_resumes_at_the_new_mu_from_the_same_policy(template, run_a
     retreat_run = Run.build(fork_run.load_run_config(tmp_path / "r"))
     assert retreat_run.config.curriculum_retreat == -1.0
     checkpoint.restore_latest(tmp_path / "r", template, expect=retreat_run.checkpoint_identity())
+    patient = fork_run.fork(run_a, tmp_path / "p", 0.5, {}, retreat=-1.0, patience=3)
+    retreat_flags = patient["curriculum_retreat_patience"], patient["curriculum_retreat_depth"]
+    assert retreat_flags == (3, None)
+    patient_run = Run.build(fork_run.load_run_config(tmp_path / "p"))
+    resumed = checkpoint.restore_latest(
+        tmp_path / "p", patient_run.initial_state(), expect=patient_run.checkpoint_identity()
+    )
+    r = resumed.state.curriculum.retreat  # afresh at the fork: no streak, the peak its mu
+    assert (int(r.patience), int(r.failed_windows), float(r.peak_mu)) == (3, 0, 0.5)
+    assert float(r.depth) == np.inf and float(resumed.state.curriculum.mu) == 0.5
 
     bad = [
         ([str(run_a), str(dst)], "exists"),
@@ -378,6 +388,12 @@ def test_a_forked_run_resumes_at_the_new_mu_from_the_same_policy(template, run_a
         ([str(run_a), str(tmp_path / "c"), "--task-option", "no_such=1"], "no_such"),
         ([str(tmp_path / "absent"), str(tmp_path / "d")], "not a run dir"),
         ([str(run_a), str(tmp_path / "e"), "--curriculum-retreat", "1e9"], "below R_bar"),
+        ([str(run_a), str(tmp_path / "f"), "--curriculum-retreat-depth=2"], "needs a curriculum"),
+        (
+            [str(run_a), str(tmp_path / "g"), "--curriculum-retreat=-1"]
+            + ["--curriculum-retreat-patience=0"],
+            "must be in 1..",
+        ),
     ]
     for argv, why in bad:
         err = io.StringIO()
@@ -389,7 +405,7 @@ def test_a_forked_run_resumes_at_the_new_mu_from_the_same_policy(template, run_a
             fork_run.main()
         assert e.value.code == 2 and why in err.getvalue(), (argv, err.getvalue())
         assert len(err.getvalue().strip().splitlines()) == 1
-    assert not any((tmp_path / n).exists() for n in "bcde")
+    assert not any((tmp_path / n).exists() for n in "bcdefg")
 
 
 def test_curriculum_threshold_and_step_from_the_config(cfg):
