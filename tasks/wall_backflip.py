@@ -74,6 +74,10 @@ WEIGHTS = {
 # rate, and each second on the feet after it 2.0; a flip landed with 0.5 s to spare is ~9.
 # 7.0 asks for full turns that mostly land before the wall steepens or the help fades; a
 # step of 0.02 changes the wall by 1.8 deg (first half) or the help by 4 % (second half).
+# The curriculum judges sampled episodes: on the CPU (128 envs) a checkpoint whose mode
+# landed 34 % of its flips off the easiest wall (return 7.1) landed 4 % sampling (return
+# 4.6); R_bar 5 there let mu into the penalty ramp, but landed no more (benchmarks/results/
+# skills_cpu_probes.json, wall_backflip_rbar_5).
 THRESHOLD = 7.0
 STEP = 0.02
 # Joint-target reach, rad per unit of action (the default is 0.5), as the backflip's. CPU,
