@@ -68,12 +68,13 @@ def fork(
     changes = {"task_options": new_options}
     if retreat is not None:
         changes["curriculum_retreat"] = retreat
-    if patience is not None or depth is not None:
+    new_retreat = patience is not None or depth is not None  # a patient one, started afresh
+    if new_retreat:
         keep = lambda new, old: old if new is None else new  # noqa: E731
         changes["curriculum_retreat_patience"] = keep(patience, config.curriculum_retreat_patience)
         changes["curriculum_retreat_depth"] = keep(depth, config.curriculum_retreat_depth)
     new_run = Run.build(dataclasses.replace(config, **changes))  # validates the changes
-    if patience is not None or depth is not None:
+    if new_retreat:
         c = new_run.config
         patient = threshold.with_patient_retreat(
             state.curriculum, c.curriculum_retreat_patience, c.curriculum_retreat_depth

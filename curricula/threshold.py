@@ -115,7 +115,8 @@ def with_patient_retreat(
     """`state` (of any kind) with a new patient retreat: its mu and window kept, no failing
     window yet and the peak at the current mu, as a run started there would have them (a
     fork of a run into an arm that retreats patiently: benchmarks/fork_run.py)."""
-    fresh = init(float(state.threshold), float(state.step), 0.0, patience or 1, depth)
+    patience = 1 if patience is None else patience  # as init's default; init checks it
+    fresh = init(float(state.threshold), float(state.step), 0.0, patience, depth)
     retreat = fresh.retreat.replace(peak_mu=jnp.asarray(state.mu, jnp.float32))
     plain = {f.name: getattr(state, f.name) for f in dataclasses.fields(CurriculumState)}
     return PatientCurriculumState(**plain, retreat=retreat)

@@ -316,3 +316,23 @@ def test_patience_1_without_depth_is_the_plain_retreat(advance):
         patient = _call(advance, patient, mean, 4, retreat_below=RETREAT)
         assert float(patient.mu) == float(plain.mu)
     assert float(plain.mu) == 0.0
+
+
+def test_a_patient_retreat_added_later_starts_afresh_where_the_state_is(advance):
+    """with_patient_retreat (fork_run's): the six fields kept, no failing window yet, the
+    peak at the current mu; it then steps down after `patience` failing windows."""
+    plain = _climbed()
+    s = threshold.with_patient_retreat(plain, patience=2, depth=None)
+    for name in ("mu", "step", "threshold", "advances", "last_mean_return", "last_episodes"):
+        assert float(getattr(s, name)) == float(getattr(plain, name)), name
+    r = s.retreat
+    assert (int(r.patience), float(r.depth), int(r.failed_windows)) == (2, np.inf, 0)
+    assert float(r.peak_mu) == float(plain.mu)
+    again = threshold.with_patient_retreat(s.replace(retreat=r.replace(failed_windows=1)), 3, 1)
+    assert (int(again.retreat.patience), int(again.retreat.failed_windows)) == (3, 0)
+    s = _call(advance, s, -3.0, 4, retreat_below=RETREAT)
+    assert float(s.mu) == float(plain.mu)
+    s = _call(advance, s, -3.0, 4, retreat_below=RETREAT)
+    assert float(s.mu) == f32(plain.mu) - f32(STEP)
+    with pytest.raises(ValueError, match="patience"):
+        threshold.with_patient_retreat(plain, patience=0, depth=None)
