@@ -85,10 +85,6 @@ def init(
         raise ValueError(f"curriculum mu must be in [0, 1], got {mu}")
     if not step > 0.0:
         raise ValueError(f"curriculum step must be > 0, got {step}")
-    if retreat_patience is not None and not retreat_patience >= 1:
-        raise ValueError(f"retreat patience must be >= 1, got {retreat_patience}")
-    if retreat_depth is not None and not retreat_depth >= 1:
-        raise ValueError(f"retreat depth must be >= 1, got {retreat_depth}")
     f32 = lambda x: jnp.asarray(x, jnp.float32)  # noqa: E731
     state = CurriculumState(
         mu=f32(mu),
@@ -100,24 +96,26 @@ def init(
     )
     if retreat_patience is None and retreat_depth is None:
         return state
-    retreat = RetreatState(
-        patience=jnp.asarray(retreat_patience or 1, jnp.int32),
-        depth=f32(jnp.inf if retreat_depth is None else retreat_depth),
-        failed_windows=jnp.zeros((), jnp.int32),
-        peak_mu=f32(mu),
-    )
-    return PatientCurriculumState(**vars(state), retreat=retreat)
+    return with_patient_retreat(state, retreat_patience, retreat_depth)
 
 
 def with_patient_retreat(
     state: CurriculumState, patience: int | None, depth: int | None
 ) -> PatientCurriculumState:
-    """`state` (of any kind) with a new patient retreat: its mu and window kept, no failing
-    window yet and the peak at the current mu, as a run started there would have them (a
-    fork of a run into an arm that retreats patiently: benchmarks/fork_run.py)."""
-    patience = 1 if patience is None else patience  # as init's default; init checks it
-    fresh = init(float(state.threshold), float(state.step), 0.0, patience, depth)
-    retreat = fresh.retreat.replace(peak_mu=jnp.asarray(state.mu, jnp.float32))
+    """`state` (of any kind) with a new patient retreat (patience 1 and no depth limit, if
+    one is left out): its mu and window kept, no failing window yet and the peak at the
+    current mu, as a run started there has them (`init`; and a fork of a run into an arm
+    that retreats patiently: benchmarks/fork_run.py)."""
+    if patience is not None and not patience >= 1:
+        raise ValueError(f"retreat patience must be >= 1, got {patience}")
+    if depth is not None and not depth >= 1:
+        raise ValueError(f"retreat depth must be >= 1, got {depth}")
+    retreat = RetreatState(
+        patience=jnp.asarray(1 if patience is None else patience, jnp.int32),
+        depth=jnp.asarray(jnp.inf if depth is None else depth, jnp.float32),
+        failed_windows=jnp.zeros((), jnp.int32),
+        peak_mu=jnp.asarray(state.mu, jnp.float32),
+    )
     plain = {f.name: getattr(state, f.name) for f in dataclasses.fields(CurriculumState)}
     return PatientCurriculumState(**plain, retreat=retreat)
 
