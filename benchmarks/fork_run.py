@@ -1,7 +1,7 @@
 """Fork a run at its newest (or best) checkpoint into a new run dir, with the curriculum moved to
-another mu, task options changed and/or the curriculum's retreat set (plain or patient), so
-two arms continue from the same policy and differ only in what was changed (`mjx-skills
-train --resume NEW` then runs one).
+another mu, task options changed, the curriculum's retreat set (plain or patient) and/or PPO
+or env settings changed, so two arms continue from the same policy and differ only in what
+was changed (`mjx-skills train --resume NEW` then runs one).
 
 `--resume` refuses a changed config, by design; probes that ask "what does this policy do
 when the obstacle is suddenly higher, with contact cost A or B?" need exactly that change,
@@ -15,6 +15,11 @@ might have held it.
                                         [--curriculum-retreat 3.0]
                                         [--curriculum-retreat-patience 5]
                                         [--curriculum-retreat-depth 3]
+                                        [--set ppo.max_action_std=0.3]
+
+`--set` takes any ppo.* or env.* field that leaves the saved state's shapes as they are
+(the noise cap, the entropy cost, the learning rate, the action scale; not the env count,
+the network or the observations, which would need a new state).
 
 A patience or depth given starts the patient retreat afresh at the fork: no failing window
 yet, the highest mu reached the mu it continues at (curricula/threshold.py,
@@ -30,10 +35,13 @@ import pathlib
 import shutil
 import sys
 
+import jax
 import jax.numpy as jnp
+from skills import add_set_argument  # benchmarks/, this script's folder
 
 from mjx_skills import checkpoint, logs
 from mjx_skills.cli import parse_task_option
+from mjx_skills.config import override
 from mjx_skills.curricula import threshold
 from mjx_skills.train import Run, RunDirError, load_run_config
 
@@ -47,6 +55,7 @@ def fork(
     best: bool = False,
     patience: int | None = None,
     depth: int | None = None,
+    settings: dict | None = None,
 ) -> dict:
     """Write DST and return what it starts from: iteration, mu before and after, options."""
     if mu is not None and not 0.0 <= mu <= 1.0:
@@ -73,7 +82,13 @@ def fork(
         keep = lambda new, old: old if new is None else new  # noqa: E731
         changes["curriculum_retreat_patience"] = keep(patience, config.curriculum_retreat_patience)
         changes["curriculum_retreat_depth"] = keep(depth, config.curriculum_retreat_depth)
-    new_run = Run.build(dataclasses.replace(config, **changes))  # validates the changes
+    settings = settings or {}
+    if not all(name.startswith(("ppo.", "env.")) for name in settings):
+        raise ValueError(f"--set takes ppo.* and env.* fields, got {', '.join(settings)}")
+    new_config = override(dataclasses.replace(config, **changes), **settings)
+    new_run = Run.build(new_config)  # validates the changes
+    if settings:
+        _check_same_shapes(state, new_run.initial_state(), settings)
     if new_retreat:
         c = new_run.config
         patient = threshold.with_patient_retreat(
@@ -96,7 +111,17 @@ def fork(
         "curriculum_retreat": new_run.config.curriculum_retreat,
         "curriculum_retreat_patience": new_run.config.curriculum_retreat_patience,
         "curriculum_retreat_depth": new_run.config.curriculum_retreat_depth,
+        "settings": settings,
     }
+
+
+def _check_same_shapes(saved, fresh, settings: dict) -> None:
+    """Raise unless the new config's training state has the saved one's structure and
+    shapes: only then can the fork's checkpoint be resumed under it."""
+    shape = lambda tree: jax.tree.map(lambda x: (jnp.shape(x), jnp.result_type(x)), tree)  # noqa: E731
+    if jax.tree.structure(saved) != jax.tree.structure(fresh) or shape(saved) != shape(fresh):
+        names = ", ".join(settings)
+        raise ValueError(f"--set {names} changes the training state's shapes; a fork keeps them")
 
 
 def main() -> None:
@@ -118,6 +143,7 @@ def main() -> None:
         metavar="D",
         help="never more than D steps under the highest mu",
     )
+    add_set_argument(parser, "a ppo.* or env.* field, e.g. ppo.max_action_std=0.3 (repeatable)")
     args = parser.parse_args()
     if args.dst.exists():  # checked here: a failed fork removes DST, so it must be new
         problem = f"{args.dst} exists; pick a new run dir"
@@ -133,6 +159,7 @@ def main() -> None:
                 args.best,
                 args.curriculum_retreat_patience,
                 args.curriculum_retreat_depth,
+                dict(args.settings),
             )
             print(json.dumps(started))
             return

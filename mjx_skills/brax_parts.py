@@ -8,8 +8,8 @@ import contextlib
 import io
 
 with contextlib.redirect_stdout(io.StringIO()):
-    from brax.training import types
+    from brax.training import distribution, types
     from brax.training.acme import running_statistics
     from brax.training.agents.ppo import losses, networks
 
-__all__ = ["losses", "networks", "running_statistics", "types"]
+__all__ = ["distribution", "losses", "networks", "running_statistics", "types"]

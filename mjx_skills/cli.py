@@ -126,6 +126,12 @@ def build_parser() -> argparse.ArgumentParser:
         dest="entropy_cost_final",
         help="entropy cost at mu = 1, linear in mu from the fixed one (default: fixed)",
     )
+    t.add_argument(
+        "--max-action-std",
+        type=_finite_float,
+        dest="max_action_std",
+        help="cap on the exploration noise's std per action (default: uncapped)",
+    )
     t.add_argument("--eval-every", type=_nonneg_int, dest="eval_every", help="iterations")
     t.add_argument("--checkpoint-every", type=_positive_int, dest="checkpoint_every")
     t.add_argument("--filter-cutoff", type=_finite_float, dest="filter_cutoff", help="Hz, < 7.5")
@@ -314,6 +320,7 @@ def _train_config(args):
         "ppo.desired_kl": args.desired_kl,
         "ppo.entropy_cost": args.entropy_cost,
         "ppo.entropy_cost_final": args.entropy_cost_final,
+        "ppo.max_action_std": args.max_action_std,
         "ppo.network": args.net,
         "env.obs": args.obs,
         "env.impl": args.impl,

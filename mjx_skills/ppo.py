@@ -24,9 +24,9 @@ from flax import struct
 from jax.sharding import Mesh
 from jax.sharding import PartitionSpec as P
 
+from mjx_skills.brax_parts import distribution, running_statistics
 from mjx_skills.brax_parts import losses as ppo_losses
 from mjx_skills.brax_parts import networks as ppo_networks
-from mjx_skills.brax_parts import running_statistics
 from mjx_skills.brax_parts import types as brax_types
 from mjx_skills.curricula import threshold
 from mjx_skills.env import Env, EnvState, StepOutput
@@ -47,6 +47,9 @@ OBS_STD_MIN = 1e-2
 # target, multiply by it below half the target, and keep it within LR_RANGE.
 LR_FACTOR = 1.5
 LR_RANGE = (1e-5, 1e-2)
+# A typo guard for max_action_std: past a std of ~3 a tanh-squashed action mostly sits at a
+# bound already, so no useful cap is near it.
+MAX_ACTION_STD = 100.0
 
 
 @dataclasses.dataclass(frozen=True)
@@ -72,6 +75,13 @@ class PPOConfig:
     # the sampled return, moved the turn onto the ground until the mode landed 7.8 %
     # (benchmarks/results/skills.json, backflip seeds). Less bonus late lets the noise narrow.
     entropy_cost_final: float | None = None
+    # The exploration noise's ceiling: each action's std (before the tanh) is capped here in
+    # the rollouts, the log-probabilities and the entropy bonus alike (None: brax's
+    # uncapped, state-dependent std). A CPU-trained wall backflip's mode landed 33.6 % of
+    # 256 flips at mu 0 but its sampled policy (mean std 0.73) 4.3 %, and the curriculum
+    # judges the sampled ones; capped at 0.2 / 0.4 the same checkpoint landed 25.8 / 19.9 %
+    # (benchmarks/results/noise_curve_wall_backflip.json). The bonus then cannot widen it.
+    max_action_std: float | None = None
     discount: float = 0.99  # 1 s horizon at 100 Hz
     gae_lambda: float = 0.95
     clipping_epsilon: float = 0.2
@@ -127,6 +137,9 @@ class PPOConfig:
         final = self.entropy_cost_final
         if final is not None and not 0.0 <= final <= 1.0:
             raise ValueError(f"entropy_cost_final must be in [0, 1], got {final}")
+        cap = self.max_action_std
+        if cap is not None and not 0.0 < cap <= MAX_ACTION_STD:
+            raise ValueError(f"max_action_std must be in (0, {MAX_ACTION_STD:g}], got {cap}")
         self.hidden_layers  # noqa: B018  (raises on a bad network spec)
 
 
@@ -141,19 +154,37 @@ class TrainState:
     iteration: jax.Array  # int32: finished iterations
 
 
+class CappedTanhNormal(distribution.NormalTanhDistribution):
+    """brax's tanh-squashed normal with its std held at or under `max_std`. Sampling,
+    log-probabilities, entropy and KL all read `create_dist`, so PPO stays on-policy; the
+    mode (tanh of the mean) is the uncapped policy's."""
+
+    def __init__(self, event_size: int, max_std: float):
+        super().__init__(event_size)
+        self.max_std = max_std
+
+    def create_dist(self, parameters):
+        dist = super().create_dist(parameters)
+        return type(dist)(loc=dist.loc, scale=jnp.minimum(dist.scale, self.max_std))
+
+
 def make_networks(env: Env, cfg: PPOConfig) -> ppo_networks.PPONetworks:
     normalize = (
         running_statistics.normalize
         if cfg.normalize_observations
         else brax_types.identity_observation_preprocessor
     )
-    return ppo_networks.make_ppo_networks(
+    networks = ppo_networks.make_ppo_networks(
         env.observation_size,
         env.action_size,
         preprocess_observations_fn=normalize,
         policy_hidden_layer_sizes=cfg.hidden_layers,
         value_hidden_layer_sizes=cfg.hidden_layers,
     )
+    if cfg.max_action_std is None:
+        return networks
+    capped = CappedTanhNormal(env.action_size, cfg.max_action_std)
+    return networks.replace(parametric_action_distribution=capped)
 
 
 def make_optimizer(cfg: PPOConfig) -> optax.GradientTransformation:

@@ -5,13 +5,17 @@ from __future__ import annotations
 
 import importlib.util
 import pathlib
+import sys
 import types
 
 BENCHMARKS = pathlib.Path(__file__).parents[1] / "benchmarks"
 
 
 def benchmark_script(name: str) -> types.ModuleType:
-    """benchmarks/NAME.py as a module: its functions to test."""
+    """benchmarks/NAME.py as a module: its functions to test. benchmarks/ goes on sys.path,
+    as it is for the script run on its own, for the scripts that import a sibling."""
+    if str(BENCHMARKS) not in sys.path:
+        sys.path.append(str(BENCHMARKS))
     spec = importlib.util.spec_from_file_location(name, BENCHMARKS / f"{name}.py")
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)

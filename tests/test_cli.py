@@ -89,6 +89,8 @@ def tiny_run_dir(path, **fields):
         (["backflip", "--entropy-cost-final", "-1"], "entropy_cost_final must be in [0, 1]"),
         (["backflip", "--entropy-cost-final", "nan"], "--entropy-cost-final"),
         (["backflip", "--entropy-cost", "-0.1"], "entropy_cost must be >= 0"),
+        (["wall_backflip", "--max-action-std", "0"], "max_action_std must be in (0, 100]"),
+        (["wall_backflip", "--max-action-std", "inf"], "--max-action-std"),
         # a prefix of a flag is no flag (argparse's default would read it as the flag)
         (["backflip", "--entropy", "0.1"], "unrecognized arguments: --entropy"),
         (["backflip", "--learning", "1e-3"], "unrecognized arguments: --learning"),
@@ -260,6 +262,8 @@ def test_entropy_flags_reach_the_config():
     assert (config.ppo.entropy_cost, config.ppo.entropy_cost_final) == (1e-3, None)
     config = parse("--entropy-cost", "0.02", "--entropy-cost-final", "0.002")
     assert (config.ppo.entropy_cost, config.ppo.entropy_cost_final) == (0.02, 0.002)
+    assert config.ppo.max_action_std is None  # uncapped unless asked
+    assert parse("--max-action-std", "0.3").ppo.max_action_std == 0.3
 
 
 def test_flip_preset_reaches_the_config():

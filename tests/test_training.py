@@ -34,6 +34,7 @@ import pytest
 from bench_scripts import benchmark_script
 
 from mjx_skills import checkpoint, logs, ppo
+from mjx_skills.brax_parts import networks as ppo_networks
 from mjx_skills.checkpoint import CheckpointError
 from mjx_skills.config import PRESETS, override
 from mjx_skills.evaluate import load_run
@@ -381,6 +382,12 @@ def test_a_forked_run_resumes_at_the_new_mu_from_the_same_policy(template, run_a
     r = resumed.state.curriculum.retreat  # afresh at the fork: no streak, the peak its mu
     assert (int(r.patience), int(r.failed_windows), float(r.peak_mu)) == (3, 0, 0.5)
     assert float(r.depth) == np.inf and float(resumed.state.curriculum.mu) == 0.5
+    # --set: a PPO setting that keeps the state's shapes, written into the fork's config
+    capped = fork_run.fork(run_a, tmp_path / "s", None, {}, settings={"ppo.max_action_std": 0.3})
+    assert capped["settings"] == {"ppo.max_action_std": 0.3}
+    capped_run = Run.build(fork_run.load_run_config(tmp_path / "s"))
+    assert capped_run.config.ppo.max_action_std == 0.3
+    checkpoint.restore_latest(tmp_path / "s", template, expect=capped_run.checkpoint_identity())
 
     bad = [
         ([str(run_a), str(dst)], "exists"),
@@ -394,6 +401,10 @@ def test_a_forked_run_resumes_at_the_new_mu_from_the_same_policy(template, run_a
             + ["--curriculum-retreat-patience=0"],
             "must be in 1..",
         ),
+        ([str(run_a), str(tmp_path / "h"), "--set", "ppo.max_action_std=-1"], "max_action_std"),
+        ([str(run_a), str(tmp_path / "i"), "--set", "ppo.num_envs=32"], "changes the training"),
+        ([str(run_a), str(tmp_path / "j"), "--set", "seed=3"], "takes ppo.* and env.*"),
+        ([str(run_a), str(tmp_path / "k"), "--set", "ppo.no_such=1"], "no_such"),
     ]
     for argv, why in bad:
         err = io.StringIO()
@@ -405,7 +416,7 @@ def test_a_forked_run_resumes_at_the_new_mu_from_the_same_policy(template, run_a
             fork_run.main()
         assert e.value.code == 2 and why in err.getvalue(), (argv, err.getvalue())
         assert len(err.getvalue().strip().splitlines()) == 1
-    assert not any((tmp_path / n).exists() for n in "bcdefg")
+    assert not any((tmp_path / n).exists() for n in "bcdefghijk")
 
 
 def test_curriculum_threshold_and_step_from_the_config(cfg):
@@ -500,6 +511,44 @@ def test_entropy_cost_final_reaches_the_update(cfg, template):
         for a, b in zip(jax.tree.leaves(ramped), jax.tree.leaves(default), strict=True)
     )
     assert apart > 1e-6
+
+
+def test_max_action_std_caps_the_noise_the_rollouts_and_the_update_see(cfg, template):
+    """ppo.max_action_std 0.3: the policy's std is min(its std, 0.3) in the sampled actions
+    and in the update (its reported max std), where the same start uncapped has stds above
+    0.3; the mode, what skills are judged by, is the uncapped one."""
+    cap = 0.3
+    capped, plain = Run.build(override(cfg, **{"ppo.max_action_std": cap})), Run.build(cfg)
+    state = jax.device_get(template)
+    obs = state.env_state.obs
+    logits = plain.networks.policy_network.apply(state.normalizer, state.params.policy, obs)
+    uncapped_std = plain.networks.parametric_action_distribution.create_dist(logits).scale
+    capped_dist = capped.networks.parametric_action_distribution
+    assert float(uncapped_std.min()) > cap  # a fresh policy's stds are all ~0.69
+    np.testing.assert_allclose(capped_dist.create_dist(logits).scale, cap)
+    # a cap amid the stds keeps those under it as they are
+    median = float(np.median(uncapped_std))
+    amid = ppo.CappedTanhNormal(capped.env.action_size, median).create_dist(logits).scale
+    assert float(uncapped_std.min()) < median < float(uncapped_std.max())
+    np.testing.assert_allclose(amid, np.minimum(uncapped_std, median))
+    np.testing.assert_array_equal(
+        capped_dist.mode(logits), plain.networks.parametric_action_distribution.mode(logits)
+    )
+    # the rollouts sample with the capped std: the raw (pre-tanh) actions' spread
+    make_policy = ppo_networks.make_inference_fn(capped.networks)
+    policy = make_policy((state.normalizer, state.params.policy))
+    keys = jax.random.split(jax.random.PRNGKey(0), 400)
+    raw = jax.vmap(lambda k: policy(obs, k)[1]["raw_action"])(keys)
+    loc = capped_dist.create_dist(logits).loc
+    spread = np.sqrt(np.mean((np.asarray(raw) - np.asarray(loc)) ** 2, axis=0))
+    assert float(spread.max()) < 1.2 * cap and float(spread.max()) > 0.8 * cap
+
+    def max_std(run):
+        start = jax.tree.map(np.array, state)  # a fresh copy: the iteration donates it
+        _, metrics = run.iteration(ppo.shard_state(start, run.mesh))
+        return float(metrics["loss/policy_dist_max_std"])
+
+    assert max_std(capped) <= cap + 1e-6 < max_std(plain)
 
 
 @pytest.mark.parametrize("retreat", [5.5, 9.0, float("inf")])
