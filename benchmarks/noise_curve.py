@@ -32,9 +32,11 @@ RESULTS = pathlib.Path(__file__).parent / "results"
 
 def noise_arms(caps: list[float], scales: list[float]) -> list[tuple[str, float | None]]:
     """(kind, value) per evaluation: the mode, the run's own noise, then each cap and scale."""
-    return [("mode", None), ("sampled", None)] + [("cap", c) for c in caps] + [
-        ("scale", s) for s in scales
-    ]
+    return (
+        [("mode", None), ("sampled", None)]
+        + [("cap", c) for c in caps]
+        + [("scale", s) for s in scales]
+    )
 
 
 def arm_distribution(kind: str, value: float | None, action_size: int, run_distribution):

@@ -80,7 +80,9 @@ class PPOConfig:
     # uncapped, state-dependent std). A CPU-trained wall backflip's mode landed 33.6 % of
     # 256 flips at mu 0 but its sampled policy (mean std 0.73) 4.3 %, and the curriculum
     # judges the sampled ones; capped at 0.2 / 0.4 the same checkpoint landed 25.8 / 19.9 %
-    # (benchmarks/results/noise_curve_wall_backflip.json). The bonus then cannot widen it.
+    # (benchmarks/results/noise_curve_wall_backflip.json); that run forked at 0.3 took mu
+    # from 0.04 (stalled there for 850 iterations) to 0.22 in 80 min, its sampled flips
+    # landing 26-39 % against 5 % (skills_cpu_probes.json, wall_backflip_rbar_5_cap_0.3).
     max_action_std: float | None = None
     discount: float = 0.99  # 1 s horizon at 100 Hz
     gae_lambda: float = 0.95

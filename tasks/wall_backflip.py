@@ -77,7 +77,9 @@ WEIGHTS = {
 # The curriculum judges sampled episodes: on the CPU (128 envs) a checkpoint whose mode
 # landed 34 % of its flips off the easiest wall (return 7.1) landed 4 % sampling (return
 # 4.6); R_bar 5 there let mu into the penalty ramp, but landed no more (benchmarks/results/
-# skills_cpu_probes.json, wall_backflip_rbar_5).
+# skills_cpu_probes.json, wall_backflip_rbar_5). The same run forked with the noise's std
+# capped at 0.3 (ppo.max_action_std) landed 26-39 % sampling and took mu through the whole
+# penalty ramp to 0.22 in 80 min (wall_backflip_rbar_5_cap_0.3).
 THRESHOLD = 7.0
 STEP = 0.02
 # Joint-target reach, rad per unit of action (the default is 0.5), as the backflip's. CPU,
