@@ -19,7 +19,8 @@ might have held it.
 
 `--set` takes any ppo.* or env.* field that leaves the saved state's shapes as they are
 (the noise cap, the entropy cost, the learning rate, the action scale; not the env count,
-the network or the observations, which would need a new state).
+the network or the observations, which would need a new state). Under an adaptive rate
+(ppo.desired_kl > 0) the rate is the optimizer's state, so the saved one carries on.
 
 A patience or depth given starts the patient retreat afresh at the fork: no failing window
 yet, the highest mu reached the mu it continues at (curricula/threshold.py,
