@@ -36,7 +36,6 @@ import pathlib
 import shutil
 import sys
 
-import jax
 import jax.numpy as jnp
 from skills import add_set_argument  # benchmarks/, this script's folder
 
@@ -88,8 +87,9 @@ def fork(
         raise ValueError(f"--set takes ppo.* and env.* fields, got {', '.join(settings)}")
     new_config = override(dataclasses.replace(config, **changes), **settings)
     new_run = Run.build(new_config)  # validates the changes
-    if settings:
-        _check_same_shapes(state, new_run.initial_state(), settings)
+    if settings and not checkpoint.same_shapes(state, new_run.initial_state()):
+        names = ", ".join(settings)
+        raise ValueError(f"--set {names} changes the training state's shapes; a fork keeps them")
     if new_retreat:
         c = new_run.config
         patient = threshold.with_patient_retreat(
@@ -114,15 +114,6 @@ def fork(
         "curriculum_retreat_depth": new_run.config.curriculum_retreat_depth,
         "settings": settings,
     }
-
-
-def _check_same_shapes(saved, fresh, settings: dict) -> None:
-    """Raise unless the new config's training state has the saved one's structure and
-    shapes: only then can the fork's checkpoint be resumed under it."""
-    shape = lambda tree: jax.tree.map(lambda x: (jnp.shape(x), jnp.result_type(x)), tree)  # noqa: E731
-    if jax.tree.structure(saved) != jax.tree.structure(fresh) or shape(saved) != shape(fresh):
-        names = ", ".join(settings)
-        raise ValueError(f"--set {names} changes the training state's shapes; a fork keeps them")
 
 
 def main() -> None:

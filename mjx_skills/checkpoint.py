@@ -118,11 +118,16 @@ def _read_state(manager, step: int, template: Any) -> Any:
         ),
     )
     state = restored.state
-    want = jax.tree.map(lambda x: (np.shape(x), np.asarray(x).dtype), template)
-    got = jax.tree.map(lambda x: (np.shape(x), np.asarray(x).dtype), state)
-    if jax.tree.structure(want) != jax.tree.structure(got) or want != got:
+    if not same_shapes(template, state):
         raise CheckpointError("its arrays do not match this config's shapes")
     return state
+
+
+def same_shapes(a: Any, b: Any) -> bool:
+    """Whether two states have the same tree structure and each array the same shape and
+    dtype: a checkpoint of one restores into the other's config."""
+    spec = lambda tree: jax.tree.map(lambda x: (np.shape(x), np.asarray(x).dtype), tree)  # noqa: E731
+    return jax.tree.structure(a) == jax.tree.structure(b) and spec(a) == spec(b)
 
 
 def _is_event_loop_noise(unraisable) -> bool:
