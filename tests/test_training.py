@@ -419,6 +419,47 @@ def test_a_forked_run_resumes_at_the_new_mu_from_the_same_policy(template, run_a
     assert not any((tmp_path / n).exists() for n in "bcdefghijk")
 
 
+def test_a_noise_curve_recovers_the_mode_as_the_noise_goes_to_zero(run_a, tmp_path):
+    """benchmarks/noise_curve.py: every arm evaluates the same start states, so a cap or a
+    scale of the std near zero gives the mode's episodes, while the run's own noise (a
+    fresh policy's std is ~0.7) gives others. Bad input gets one line, exit 2, no file."""
+    noise_curve = benchmark_script("noise_curve")
+    out = tmp_path / "curve.json"
+    argv = [str(run_a), "--episodes", "4", "--caps", "1e-6", "--scales", "1e-6", "--out", str(out)]
+    with mock.patch.object(sys, "argv", ["noise_curve.py", *argv]):
+        noise_curve.main()
+    result = json.loads(out.read_text())
+    assert (result["checkpoint"], result["mu"], result["episodes"]) == (ITERATIONS, 0.0, 4)
+    arms = {row["arm"]: row for row in result["arms"]}
+    assert [(r["arm"], r["value"]) for r in result["arms"]] == [
+        ("mode", None),
+        ("sampled", None),
+        ("cap", 1e-6),
+        ("scale", 1e-6),
+    ]
+    mode = arms["mode"]["return"]
+    assert arms["cap"]["return"] == pytest.approx(mode, rel=1e-3, abs=1e-3)
+    assert arms["scale"]["return"] == pytest.approx(mode, rel=1e-3, abs=1e-3)
+    assert abs(arms["sampled"]["return"] - mode) > 1e-2
+    bad = [
+        ([str(run_a), "--mu", "2"], "--mu must be in [0, 1]"),
+        ([str(run_a), "--caps", "0"], "caps and scales > 0"),
+        ([str(run_a), "--scales", "x"], "could not convert"),
+        ([str(tmp_path / "absent")], "not a run dir"),
+    ]
+    for args, why in bad:
+        err = io.StringIO()
+        with (
+            mock.patch.object(sys, "argv", ["noise_curve.py", *args, "--out", str(tmp_path / "b")]),
+            contextlib.redirect_stderr(err),
+            pytest.raises(SystemExit) as e,
+        ):
+            noise_curve.main()
+        assert e.value.code == 2 and why in err.getvalue(), (args, err.getvalue())
+        assert len(err.getvalue().strip().splitlines()) == 1
+    assert not (tmp_path / "b").exists()
+
+
 def test_curriculum_threshold_and_step_from_the_config(cfg):
     """--curriculum-threshold / --curriculum-step replace the task's R_bar and step in the
     curriculum state the jitted loop reads; unset, the task's stay."""
