@@ -132,6 +132,12 @@ def build_parser() -> argparse.ArgumentParser:
         dest="max_action_std",
         help="cap on the exploration noise's std per action (default: uncapped)",
     )
+    t.add_argument(
+        "--max-action-std-from-mu",
+        type=_finite_float,
+        dest="max_action_std_from_mu",
+        help="curriculum value from which the cap holds in training (default 0: throughout)",
+    )
     t.add_argument("--eval-every", type=_nonneg_int, dest="eval_every", help="iterations")
     t.add_argument("--checkpoint-every", type=_positive_int, dest="checkpoint_every")
     t.add_argument("--filter-cutoff", type=_finite_float, dest="filter_cutoff", help="Hz, < 7.5")
@@ -321,6 +327,7 @@ def _train_config(args):
         "ppo.entropy_cost": args.entropy_cost,
         "ppo.entropy_cost_final": args.entropy_cost_final,
         "ppo.max_action_std": args.max_action_std,
+        "ppo.max_action_std_from_mu": args.max_action_std_from_mu,
         "ppo.network": args.net,
         "env.obs": args.obs,
         "env.impl": args.impl,

@@ -84,6 +84,14 @@ class PPOConfig:
     # from 0.04 (stalled there for 850 iterations) to 0.22 in 80 min, its sampled flips
     # landing 26-39 % against 5 % (skills_cpu_probes.json, wall_backflip_rbar_5_cap_0.3).
     max_action_std: float | None = None
+    # The curriculum value from which the cap holds in training (0: from the first
+    # iteration); below it the noise is brax's own. From scratch the capped wall backflip
+    # reached mu 0.04 sooner (iteration 1008 against 1559) but its mode learned no landing
+    # (2 % of 256 at iteration 1790 against 33.6 % uncapped at 2411), and the curriculum
+    # stalled there as the uncapped one did: the wide noise finds the landing, the cap then
+    # keeps it (skills_cpu_probes.json, wall_backflip_rbar_5_cap_0.3_from_scratch). Sampled
+    # evaluations always use the cap: the target mu is past it.
+    max_action_std_from_mu: float = 0.0
     discount: float = 0.99  # 1 s horizon at 100 Hz
     gae_lambda: float = 0.95
     clipping_epsilon: float = 0.2
@@ -142,6 +150,12 @@ class PPOConfig:
         cap = self.max_action_std
         if cap is not None and not 0.0 < cap <= MAX_ACTION_STD:
             raise ValueError(f"max_action_std must be in (0, {MAX_ACTION_STD:g}], got {cap}")
+        if not 0.0 <= self.max_action_std_from_mu <= 1.0:
+            raise ValueError(
+                f"max_action_std_from_mu must be in [0, 1], got {self.max_action_std_from_mu}"
+            )
+        if self.max_action_std_from_mu > 0.0 and cap is None:
+            raise ValueError("max_action_std_from_mu needs a cap (max_action_std)")
         self.hidden_layers  # noqa: B018  (raises on a bad network spec)
 
 
@@ -187,6 +201,18 @@ def make_networks(env: Env, cfg: PPOConfig) -> ppo_networks.PPONetworks:
         return networks
     capped = CappedTanhNormal(env.action_size, cfg.max_action_std)
     return networks.replace(parametric_action_distribution=capped)
+
+
+def networks_at(networks: ppo_networks.PPONetworks, cfg: PPOConfig, mu: jax.Array):
+    """The networks training samples and updates at curriculum value mu (its mean over
+    envs, if per env): capped as `make_networks` made them once mu reaches
+    `max_action_std_from_mu`, uncapped below it."""
+    if cfg.max_action_std is None or cfg.max_action_std_from_mu == 0.0:
+        return networks
+    on = jnp.mean(mu) >= cfg.max_action_std_from_mu
+    cap = jnp.where(on, jnp.float32(cfg.max_action_std), jnp.float32(jnp.inf))
+    dist = CappedTanhNormal(networks.parametric_action_distribution.param_size // 2, cap)
+    return networks.replace(parametric_action_distribution=dist)
 
 
 def make_optimizer(cfg: PPOConfig) -> optax.GradientTransformation:
@@ -426,14 +452,16 @@ def make_iteration(
     """Build the jitted, data-parallel PPO iteration: `TrainState -> (TrainState, metrics)`.
     Each curriculum decision pools `curriculum_min_episodes` finished episodes (all devices)
     and, below `curriculum_retreat` (None: never), steps mu down."""
-    make_policy = ppo_networks.make_inference_fn(networks)
-    loss_fn = make_loss_fn(networks, cfg)
     local_envs = cfg.num_envs // mesh.size
 
     def iteration(ts: TrainState) -> tuple[TrainState, dict]:
         key, next_key = jax.random.split(ts.key)
         key = jax.random.fold_in(key, jax.lax.axis_index(AXIS))  # per-device randomness
         k_rollout, k_sgd = jax.random.split(key)
+        # the rollout and the update sample from one distribution: on-policy at any mu
+        nets = networks_at(networks, cfg, ts.curriculum.mu)
+        make_policy = ppo_networks.make_inference_fn(nets)
+        loss_fn = make_loss_fn(nets, cfg)
 
         # 1. Roll out at the current mu.
         mu = per_env(ts.curriculum.mu, local_envs)

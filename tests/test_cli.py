@@ -91,6 +91,11 @@ def tiny_run_dir(path, **fields):
         (["backflip", "--entropy-cost", "-0.1"], "entropy_cost must be >= 0"),
         (["wall_backflip", "--max-action-std", "0"], "max_action_std must be in (0, 100]"),
         (["wall_backflip", "--max-action-std", "inf"], "--max-action-std"),
+        (
+            ["wall_backflip", "--max-action-std", "0.3", "--max-action-std-from-mu", "1.5"],
+            "max_action_std_from_mu must be in [0, 1]",
+        ),
+        (["wall_backflip", "--max-action-std-from-mu", "0.04"], "needs a cap (max_action_std)"),
         # a prefix of a flag is no flag (argparse's default would read it as the flag)
         (["backflip", "--entropy", "0.1"], "unrecognized arguments: --entropy"),
         (["backflip", "--learning", "1e-3"], "unrecognized arguments: --learning"),
@@ -264,6 +269,8 @@ def test_entropy_flags_reach_the_config():
     assert (config.ppo.entropy_cost, config.ppo.entropy_cost_final) == (0.02, 0.002)
     assert config.ppo.max_action_std is None  # uncapped unless asked
     assert parse("--max-action-std", "0.3").ppo.max_action_std == 0.3
+    late = parse("--max-action-std", "0.3", "--max-action-std-from-mu", "0.04").ppo
+    assert (late.max_action_std, late.max_action_std_from_mu) == (0.3, 0.04)
 
 
 def test_flip_preset_reaches_the_config():

@@ -592,6 +592,40 @@ def test_max_action_std_caps_the_noise_the_rollouts_and_the_update_see(cfg, temp
     assert max_std(capped) <= cap + 1e-6 < max_std(plain)
 
 
+def test_a_cap_from_a_mu_holds_exactly_from_it(cfg, template):
+    """ppo.max_action_std_from_mu 0.5: training samples and updates with brax's own std
+    below mu 0.5 and with the cap from 0.5 on (one compiled iteration: mu is data);
+    evaluations, judged at the target mu, sample under the cap."""
+    cap, from_mu = 0.3, 0.5
+    late = Run.build(
+        override(cfg, **{"ppo.max_action_std": cap, "ppo.max_action_std_from_mu": from_mu})
+    )
+    state = jax.device_get(template)
+    logits = late.networks.policy_network.apply(
+        state.normalizer, state.params.policy, state.env_state.obs
+    )
+
+    def std_at(mu):
+        nets = ppo.networks_at(late.networks, late.config.ppo, jnp.float32(mu))
+        return nets.parametric_action_distribution.create_dist(logits).scale
+
+    assert float(std_at(from_mu - 0.01).min()) > cap  # a fresh policy's stds are ~0.69
+    np.testing.assert_allclose(std_at(from_mu), cap)
+    np.testing.assert_allclose(
+        late.networks.parametric_action_distribution.create_dist(logits).scale, cap
+    )
+
+    def max_std(mu):
+        start = jax.tree.map(np.array, state)  # a fresh copy: the iteration donates it
+        curriculum = start.curriculum.replace(mu=np.full_like(start.curriculum.mu, mu))
+        _, metrics = late.iteration(
+            ppo.shard_state(start.replace(curriculum=curriculum), late.mesh)
+        )
+        return float(metrics["loss/policy_dist_max_std"])
+
+    assert max_std(from_mu) <= cap + 1e-6 < max_std(from_mu - 0.01)
+
+
 @pytest.mark.parametrize("retreat", [5.5, 9.0, float("inf")])
 def test_curriculum_retreat_must_be_below_r_bar(cfg, retreat):
     with pytest.raises(ValueError, match="curriculum retreat must be finite and below R_bar"):
