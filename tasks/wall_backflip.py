@@ -79,7 +79,10 @@ WEIGHTS = {
 # 4.6); R_bar 5 there let mu into the penalty ramp, but landed no more (benchmarks/results/
 # skills_cpu_probes.json, wall_backflip_rbar_5). The same run forked with the noise's std
 # capped at 0.3 (ppo.max_action_std) landed 26-39 % sampling and took mu through the whole
-# penalty ramp to 0.22 in 80 min (wall_backflip_rbar_5_cap_0.3).
+# penalty ramp to 0.22 in 80 min (wall_backflip_rbar_5_cap_0.3), where a fall costing 10
+# held it 840 iterations. At a cost of 4 mu climbed to the vertical wall and 0.7, but the
+# landings fell from ~30 % to 6-9 %: R_bar on the return cannot tell a landing from a cheap
+# fall (wall_backflip_rbar_5_cap_0.3_penalty_4).
 THRESHOLD = 7.0
 STEP = 0.02
 # Joint-target reach, rad per unit of action (the default is 0.5), as the backflip's. CPU,
