@@ -50,6 +50,9 @@ LR_RANGE = (1e-5, 1e-2)
 # A typo guard for max_action_std: past a std of ~3 a tanh-squashed action mostly sits at a
 # bound already, so no useful cap is near it.
 MAX_ACTION_STD = 100.0
+# mu is a float32 sum of curriculum steps, which falls short of the decimal it stands for
+# (11 steps of 0.02 make 0.21999997): a value "from mu M" holds within this of M.
+MU_TOLERANCE = 1e-5
 
 
 @dataclasses.dataclass(frozen=True)
@@ -209,7 +212,7 @@ def networks_at(networks: ppo_networks.PPONetworks, cfg: PPOConfig, mu: jax.Arra
     `max_action_std_from_mu`, uncapped below it."""
     if cfg.max_action_std is None or cfg.max_action_std_from_mu == 0.0:
         return networks
-    on = jnp.mean(mu) >= cfg.max_action_std_from_mu
+    on = jnp.mean(mu) >= cfg.max_action_std_from_mu - MU_TOLERANCE
     cap = jnp.where(on, jnp.float32(cfg.max_action_std), jnp.float32(jnp.inf))
     dist = CappedTanhNormal(networks.parametric_action_distribution.param_size // 2, cap)
     return networks.replace(parametric_action_distribution=dist)

@@ -593,10 +593,15 @@ def test_max_action_std_caps_the_noise_the_rollouts_and_the_update_see(cfg, temp
 
 
 def test_a_cap_from_a_mu_holds_exactly_from_it(cfg, template):
-    """ppo.max_action_std_from_mu 0.5: training samples and updates with brax's own std
-    below mu 0.5 and with the cap from 0.5 on (one compiled iteration: mu is data);
-    evaluations, judged at the target mu, sample under the cap."""
-    cap, from_mu = 0.3, 0.5
+    """ppo.max_action_std_from_mu 0.22: training samples and updates with brax's own std
+    a step below and with the cap from mu 0.22 on, as the curriculum reaches it (11 float32
+    steps of 0.02, 0.21999997; one compiled iteration: mu is data); evaluations, judged at
+    the target mu, sample under the cap."""
+    cap, from_mu = 0.3, 0.22
+    below, at = np.float32(0.0), np.float32(0.0)
+    for _ in range(11):
+        below, at = at, np.float32(at + np.float32(0.02))
+    assert at < np.float32(from_mu)  # the sum falls short of the decimal
     late = Run.build(
         override(cfg, **{"ppo.max_action_std": cap, "ppo.max_action_std_from_mu": from_mu})
     )
@@ -609,8 +614,8 @@ def test_a_cap_from_a_mu_holds_exactly_from_it(cfg, template):
         nets = ppo.networks_at(late.networks, late.config.ppo, jnp.float32(mu))
         return nets.parametric_action_distribution.create_dist(logits).scale
 
-    assert float(std_at(from_mu - 0.01).min()) > cap  # a fresh policy's stds are ~0.69
-    np.testing.assert_allclose(std_at(from_mu), cap)
+    assert float(std_at(below).min()) > cap  # a fresh policy's stds are ~0.69
+    np.testing.assert_allclose(std_at(at), cap)
     np.testing.assert_allclose(
         late.networks.parametric_action_distribution.create_dist(logits).scale, cap
     )
@@ -623,7 +628,7 @@ def test_a_cap_from_a_mu_holds_exactly_from_it(cfg, template):
         )
         return float(metrics["loss/policy_dist_max_std"])
 
-    assert max_std(from_mu) <= cap + 1e-6 < max_std(from_mu - 0.01)
+    assert max_std(at) <= cap + 1e-6 < max_std(below)
 
 
 @pytest.mark.parametrize("retreat", [5.5, 9.0, float("inf")])
