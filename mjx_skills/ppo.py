@@ -180,7 +180,7 @@ class CappedTanhNormal(distribution.NormalTanhDistribution):
 
     def __init__(self, event_size: int, max_std: float):
         super().__init__(event_size)
-        self.max_std = max_std
+        self.event_size, self.max_std = event_size, max_std
 
     def create_dist(self, parameters):
         dist = super().create_dist(parameters)
@@ -214,7 +214,7 @@ def networks_at(networks: ppo_networks.PPONetworks, cfg: PPOConfig, mu: jax.Arra
         return networks
     on = jnp.mean(mu) >= cfg.max_action_std_from_mu - MU_TOLERANCE
     cap = jnp.where(on, jnp.float32(cfg.max_action_std), jnp.float32(jnp.inf))
-    dist = CappedTanhNormal(networks.parametric_action_distribution.param_size // 2, cap)
+    dist = CappedTanhNormal(networks.parametric_action_distribution.event_size, cap)
     return networks.replace(parametric_action_distribution=dist)
 
 
