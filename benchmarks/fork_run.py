@@ -16,6 +16,8 @@ might have held it.
                                         [--curriculum-retreat-patience 5]
                                         [--curriculum-retreat-depth 3]
                                         [--set ppo.max_action_std=0.3]
+                                        [--curriculum-metric landed_flip]
+                                        [--curriculum-threshold 0.25]
 
 `--set` takes any ppo.* or env.* field that leaves the saved state's shapes as they are
 (the noise cap, the entropy cost, the learning rate, the action scale; not the env count,
@@ -25,6 +27,10 @@ the network or the observations, which would need a new state). Under an adaptiv
 A patience or depth given starts the patient retreat afresh at the fork: no failing window
 yet, the highest mu reached the mu it continues at (curricula/threshold.py,
 with_patient_retreat); left out, the source's retreat carries on as it was.
+
+A curriculum metric or threshold given goes into the saved curriculum state too (the
+threshold is data the jitted rule reads); a new metric also starts an empty window, as
+the episodes pooled so far were judged on another quantity.
 """
 
 from __future__ import annotations
@@ -56,6 +62,8 @@ def fork(
     patience: int | None = None,
     depth: int | None = None,
     settings: dict | None = None,
+    metric: str | None = None,
+    r_bar: float | None = None,
 ) -> dict:
     """Write DST and return what it starts from: iteration, mu before and after, options."""
     if mu is not None and not 0.0 <= mu <= 1.0:
@@ -82,6 +90,10 @@ def fork(
         keep = lambda new, old: old if new is None else new  # noqa: E731
         changes["curriculum_retreat_patience"] = keep(patience, config.curriculum_retreat_patience)
         changes["curriculum_retreat_depth"] = keep(depth, config.curriculum_retreat_depth)
+    if metric is not None:
+        changes["curriculum_metric"] = metric
+    if r_bar is not None:
+        changes["curriculum_threshold"] = r_bar
     settings = settings or {}
     if not all(name.startswith(("ppo.", "env.")) for name in settings):
         raise ValueError(f"--set takes ppo.* and env.* fields, got {', '.join(settings)}")
@@ -96,6 +108,7 @@ def fork(
             state.curriculum, c.curriculum_retreat_patience, c.curriculum_retreat_depth
         )
         state = state.replace(curriculum=patient)
+    state = state.replace(curriculum=_judging(state.curriculum, config, new_run.config))
 
     dst.mkdir(parents=True)
     (dst / logs.CONFIG).write_text(json.dumps(new_run.config.to_dict(), indent=2) + "\n")
@@ -113,7 +126,18 @@ def fork(
         "curriculum_retreat_patience": new_run.config.curriculum_retreat_patience,
         "curriculum_retreat_depth": new_run.config.curriculum_retreat_depth,
         "settings": settings,
+        "curriculum_metric": new_run.config.curriculum_metric,
+        "curriculum_threshold": new_run.config.curriculum_r_bar(),
     }
+
+
+def _judging(curriculum, old, new):
+    """The curriculum state judging as the new config says: its threshold, and an empty
+    window where the metric changed."""
+    curriculum = curriculum.replace(threshold=jnp.float32(new.curriculum_r_bar()))
+    if new.curriculum_metric == old.curriculum_metric:
+        return curriculum
+    return curriculum.replace(last_mean_return=jnp.float32(jnp.nan), last_episodes=jnp.float32(0))
 
 
 def main() -> None:
@@ -135,6 +159,12 @@ def main() -> None:
         metavar="D",
         help="never more than D steps under the highest mu",
     )
+    parser.add_argument(
+        "--curriculum-metric", metavar="NAME", help="what the rule judges (return, success, a stat)"
+    )
+    parser.add_argument(
+        "--curriculum-threshold", type=float, metavar="T", help="the rule's threshold, in its units"
+    )
     add_set_argument(parser, "a ppo.* or env.* field, e.g. ppo.max_action_std=0.3 (repeatable)")
     args = parser.parse_args()
     if args.dst.exists():  # checked here: a failed fork removes DST, so it must be new
@@ -152,6 +182,8 @@ def main() -> None:
                 args.curriculum_retreat_patience,
                 args.curriculum_retreat_depth,
                 dict(args.settings),
+                args.curriculum_metric,
+                args.curriculum_threshold,
             )
             print(json.dumps(started))
             return

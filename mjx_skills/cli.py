@@ -153,7 +153,15 @@ def build_parser() -> argparse.ArgumentParser:
         type=_finite_float,
         dest="curriculum_threshold",
         metavar="R_BAR",
-        help="mean episodic return that advances mu (default: the task's)",
+        help="window mean (of the return, or of --curriculum-metric) that advances mu "
+        "(default: the task's R_bar)",
+    )
+    t.add_argument(
+        "--curriculum-metric",
+        dest="curriculum_metric",
+        metavar="NAME",
+        help="what the threshold rule judges: return (default), success or one of the "
+        "task's episode stats, e.g. landed_flip (then give --curriculum-threshold)",
     )
     t.add_argument(
         "--curriculum-step",
@@ -344,6 +352,7 @@ def _train_config(args):
         "curriculum_retreat": args.curriculum_retreat,
         "curriculum_retreat_patience": args.curriculum_retreat_patience,
         "curriculum_retreat_depth": args.curriculum_retreat_depth,
+        "curriculum_metric": args.curriculum_metric,
         "max_minutes": args.max_minutes,
     }
     if args.resume is not None:

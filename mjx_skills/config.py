@@ -14,6 +14,7 @@ from typing import Any
 
 from mjx_skills.env import EnvConfig
 from mjx_skills.ppo import PPOConfig
+from mjx_skills.task import curriculum_metrics
 
 MAX_CURRICULUM_WINDOW = 100.0  # episodes per env per decision
 MAX_RETREAT_WINDOWS = 1000  # a patient retreat's patience and depth (windows, steps)
@@ -51,6 +52,13 @@ class TrainConfig:
     # curriculum undone (curricula/threshold.py)
     curriculum_retreat_patience: int | None = None
     curriculum_retreat_depth: int | None = None
+    # what the rule judges (the paper: "return", the episodic return): "success" or one of
+    # the task's episode stats (e.g. the wall backflip's landed_flip) judges the window's
+    # mean of that instead, against a threshold in its units (curriculum_threshold, then
+    # required). A rule on the return advances past a skill whose failures got cheap: a
+    # wall backflip's fall costing 4 let mu climb the wall while its landings fell from
+    # ~30 % to 6-9 % (benchmarks/results/skills_cpu_probes.json)
+    curriculum_metric: str = "return"
     ppo: PPOConfig = PPOConfig()
     env: EnvConfig = EnvConfig()
 
@@ -103,7 +111,8 @@ class TrainConfig:
             raise ValueError(f"seed must be in [0, 2^31), got {self.seed}")
         from mjx_skills.tasks import get_task
 
-        get_task(self.task, dict(self.task_options))  # unknown task or option, bad value
+        task = get_task(self.task, dict(self.task_options))  # unknown task or option, bad value
+        self._validate_metric(curriculum_metrics(task))
         retreat = self.curriculum_retreat
         if retreat is not None:
             r_bar = self.curriculum_r_bar()
@@ -123,6 +132,18 @@ class TrainConfig:
                 )
         self.ppo.validate(num_devices)
         self.env.validate()
+
+    def _validate_metric(self, metrics: tuple[str, ...]) -> None:
+        if self.curriculum_metric not in metrics:
+            raise ValueError(
+                f"curriculum metric must be one of {', '.join(metrics)} for {self.task}, "
+                f"got {self.curriculum_metric!r}"
+            )
+        if self.curriculum_metric != "return" and self.curriculum_threshold is None:
+            raise ValueError(
+                f"curriculum metric {self.curriculum_metric} needs a curriculum threshold in "
+                "its units (the task's R_bar is a return)"
+            )
 
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)

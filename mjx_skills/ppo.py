@@ -443,6 +443,14 @@ def update(loss_fn, optimizer, cfg: PPOConfig, ts: TrainState, normalizer, data,
     return params, opt_state, losses | {"entropy_cost": jnp.asarray(entropy_cost, jnp.float32)}
 
 
+def judged_sum(totals: dict[str, jax.Array], metric: str) -> jax.Array:
+    """The sum over the counted episodes of what the curriculum judges (`episode_totals`):
+    the return (the paper's rule), the success, or a task's episode stat by its name."""
+    if metric in ("return", "success"):
+        return totals[f"{metric}_sum"]
+    return totals[f"stat_sum/{metric}"]
+
+
 def make_iteration(
     env: Env,
     networks,
@@ -451,10 +459,12 @@ def make_iteration(
     mesh: Mesh,
     curriculum_min_episodes: float = 1.0,
     curriculum_retreat: float | None = None,
+    curriculum_metric: str = "return",
 ):
     """Build the jitted, data-parallel PPO iteration: `TrainState -> (TrainState, metrics)`.
-    Each curriculum decision pools `curriculum_min_episodes` finished episodes (all devices)
-    and, below `curriculum_retreat` (None: never), steps mu down."""
+    Each curriculum decision pools `curriculum_min_episodes` finished episodes (all devices),
+    judges their mean `curriculum_metric` (`judged_sum`) and, below `curriculum_retreat`
+    (None: never), steps mu down."""
     local_envs = cfg.num_envs // mesh.size
 
     def iteration(ts: TrainState) -> tuple[TrainState, dict]:
@@ -481,7 +491,7 @@ def make_iteration(
         totals = jax.lax.psum(episode_totals(outs, counted), AXIS)
         curriculum = threshold.advance(
             ts.curriculum,
-            totals["return_sum"],
+            judged_sum(totals, curriculum_metric),
             totals["episodes"],
             curriculum_min_episodes,
             curriculum_retreat,

@@ -88,8 +88,16 @@ class Task:
             "threshold": c.threshold,
             "step": c.step,
             "curriculum_window": c.window,
+            "curriculum_metrics": list(curriculum_metrics(self)),
             "action_scale": self.action_scale,
         }
+
+
+def curriculum_metrics(task: Task) -> tuple[str, ...]:
+    """What the threshold rule can judge for `task` (`--curriculum-metric`): the return,
+    the success, and the task's episode stats (their names, read off the shapes only)."""
+    stats = jax.eval_shape(task.episode_stats, jax.eval_shape(task.init_memory))
+    return ("return", "success", *sorted(stats))
 
 
 def weighted_reward(

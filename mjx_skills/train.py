@@ -61,6 +61,7 @@ class Run:
             config.eval_envs,
             config.curriculum_min_episodes(),
             config.curriculum_retreat,
+            config.curriculum_metric,
             devices,
         )
         return cls(config, *parts)
@@ -129,6 +130,7 @@ def _build(
     eval_envs: int,
     curriculum_min_episodes: float,
     curriculum_retreat: float | None,
+    curriculum_metric: str,
     devices: tuple,
 ):
     """Env, networks and compiled functions, shared by runs of the same shape (a resumed
@@ -138,7 +140,14 @@ def _build(
     optimizer = ppo.make_optimizer(ppo_cfg)
     mesh = ppo.make_mesh(list(devices))
     iteration = ppo.make_iteration(
-        env, networks, optimizer, ppo_cfg, mesh, curriculum_min_episodes, curriculum_retreat
+        env,
+        networks,
+        optimizer,
+        ppo_cfg,
+        mesh,
+        curriculum_min_episodes,
+        curriculum_retreat,
+        curriculum_metric,
     )
     evaluate = ppo.make_evaluator(env, networks, eval_envs)
     return env, networks, optimizer, mesh, iteration, evaluate
@@ -239,17 +248,25 @@ def metrics_row(metrics: dict) -> dict:
     }
 
 
-def curriculum_progress(row: dict, r_bar: float) -> float:
+def window_key(metric: str = "return") -> str:
+    """The metrics.jsonl field of the rule's window mean when it judges `metric`."""
+    return f"curriculum_{metric}"
+
+
+def curriculum_progress(row: dict, r_bar: float, metric: str = "return") -> float:
     """How far the policy has carried the curriculum: mu, scaled by how close the rule's
-    window return at that mu is to R_bar (0 below 0, 1 at or above R_bar). A policy that
-    collapses after its last advance keeps its mu but not its return, so this falls."""
-    window = row.get("curriculum_return")
+    window mean (of its metric) at that mu is to its threshold (0 below 0, 1 at or above
+    it). A policy that collapses after its last advance keeps its mu but not its return,
+    so this falls."""
+    window = row.get(window_key(metric))
     if window is None or not math.isfinite(window) or r_bar <= 0.0:
         return 0.0
     return row["mu"] * min(1.0, max(0.0, window / r_bar))
 
 
-def target_score(row: dict, r_bar: float) -> tuple[float, float, float] | None:
+def target_score(
+    row: dict, r_bar: float, metric: str = "return"
+) -> tuple[float, float, float] | None:
     """How good the policy is, from an evaluation row, as a tuple compared in order (None:
     not a number): the success rate at mu = 1 first; then, among policies that succeed
     there, the return at mu = 1, and among those that never do, the curriculum progress
@@ -257,7 +274,9 @@ def target_score(row: dict, r_bar: float) -> tuple[float, float, float] | None:
     collapsed was a policy standing still after the collapse (skills.json, running_jump
     `best`); by progress it is the last one that held its height."""
     score = _ordered(
-        row["eval_mu1/success_rate"], row["eval_mu1/return"], curriculum_progress(row, r_bar)
+        row["eval_mu1/success_rate"],
+        row["eval_mu1/return"],
+        curriculum_progress(row, r_bar, metric),
     )
     return score if all(math.isfinite(v) for v in score) else None
 
@@ -326,19 +345,20 @@ def _save(
         ) from None
 
 
-def curriculum_row(spec, curriculum: threshold.CurriculumState) -> dict:
+def curriculum_row(spec, curriculum: threshold.CurriculumState, metric: str = "return") -> dict:
     """mu, the curriculum value in task units (also under its quantity's name, e.g.
-    target_speed, and any further values the task declares), the rule's window and, with
-    a patient retreat, its streak of failing windows and the peak mu."""
+    target_speed, and any further values the task declares), the rule's window (the mean
+    of the `metric` it judges, as `window_key(metric)`) and, with a patient retreat, its
+    streak of failing windows and the peak mu."""
     mu = float(np.mean(curriculum.mu))
     value = float(spec.value(mu))
-    window = float(curriculum.last_mean_return)  # what the rule compares with R_bar
+    window = float(curriculum.last_mean_return)  # what the rule compares with its threshold
     row = {
         "mu": mu,
         "curriculum_value": value,
         spec.quantity.replace(" ", "_"): value,
         **{k: float(f(mu)) for k, f in spec.also.items()},  # e.g. assist_force_N
-        "curriculum_return": window if math.isfinite(window) else None,
+        window_key(metric): window if math.isfinite(window) else None,
         "curriculum_episodes": float(curriculum.last_episodes),
     }
     r = threshold.patient_retreat(curriculum)
@@ -391,7 +411,7 @@ def train(
                     "env_steps": it * batch,
                     "wall_s": wall_offset + time.perf_counter() - t_start,
                     "steps_per_s": batch / dt,
-                    **curriculum_row(spec, curriculum),
+                    **curriculum_row(spec, curriculum, config.curriculum_metric),
                     **metrics_row(metrics),
                 }
                 if it == start + 1:
@@ -408,7 +428,7 @@ def train(
                 if (config.eval_every and it % config.eval_every == 0) or last:
                     warming.result()  # compiled (and any error it raised, raised here)
                     row |= run.eval_row(state)
-                    score = target_score(row, r_bar)
+                    score = target_score(row, r_bar, config.curriculum_metric)
                 log.write(row)
                 if score is not None and (best_so_far is None or score > best_so_far):
                     best = {"score": list(score), "mu": row["mu"]}

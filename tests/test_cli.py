@@ -96,6 +96,12 @@ def tiny_run_dir(path, **fields):
             "max_action_std_from_mu must be in [0, 1]",
         ),
         (["wall_backflip", "--max-action-std-from-mu", "0.04"], "needs a cap (max_action_std)"),
+        (
+            ["wall_backflip", "--curriculum-metric", "landed", "--curriculum-threshold", "0.3"],
+            "curriculum metric must be one of return, success, airborne_rotation, landed_flip",
+        ),
+        (["wall_backflip", "--curriculum-metric", "landed_flip"], "needs a curriculum threshold"),
+        (["locomotion", "--curriculum-metric", "landed_flip"], "for locomotion, got 'landed_flip'"),
         # a prefix of a flag is no flag (argparse's default would read it as the flag)
         (["backflip", "--entropy", "0.1"], "unrecognized arguments: --entropy"),
         (["backflip", "--learning", "1e-3"], "unrecognized arguments: --learning"),
@@ -271,6 +277,16 @@ def test_entropy_flags_reach_the_config():
     assert parse("--max-action-std", "0.3").ppo.max_action_std == 0.3
     late = parse("--max-action-std", "0.3", "--max-action-std-from-mu", "0.04").ppo
     assert (late.max_action_std, late.max_action_std_from_mu) == (0.3, 0.04)
+
+
+def test_curriculum_metric_reaches_the_config():
+    """`--curriculum-metric` names what the threshold rule judges; the return unless set."""
+    from mjx_skills.cli import _train_config, build_parser
+
+    parse = lambda *a: _train_config(build_parser().parse_args(["train", "wall_backflip", *a]))  # noqa: E731
+    assert parse().curriculum_metric == "return"
+    gated = parse("--curriculum-metric", "landed_flip", "--curriculum-threshold", "0.25")
+    assert (gated.curriculum_metric, gated.curriculum_threshold) == ("landed_flip", 0.25)
 
 
 def test_flip_preset_reaches_the_config():

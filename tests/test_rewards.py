@@ -309,6 +309,7 @@ def test_task_summary():
         "threshold": loco.THRESHOLD,
         "step": loco.STEP,
         "curriculum_window": 1.0,
+        "curriculum_metrics": ["return", "success"],
         "action_scale": 0.5,
     }
     assert isinstance(s["description"], str) and s["description"]

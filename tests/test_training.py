@@ -388,6 +388,14 @@ def test_a_forked_run_resumes_at_the_new_mu_from_the_same_policy(template, run_a
     capped_run = Run.build(fork_run.load_run_config(tmp_path / "s"))
     assert capped_run.config.ppo.max_action_std == 0.3
     checkpoint.restore_latest(tmp_path / "s", template, expect=capped_run.checkpoint_identity())
+    # a curriculum metric: config and saved state judge it, from an empty window
+    judged = fork_run.fork(run_a, tmp_path / "m", None, {}, metric="success", r_bar=0.5)
+    assert (judged["curriculum_metric"], judged["curriculum_threshold"]) == ("success", 0.5)
+    judged_run = Run.build(fork_run.load_run_config(tmp_path / "m"))
+    expect = judged_run.checkpoint_identity()
+    c = checkpoint.restore_latest(tmp_path / "m", template, expect=expect).state.curriculum
+    assert (float(c.threshold), float(c.last_episodes)) == (0.5, 0.0)
+    assert np.isnan(float(c.last_mean_return)) and float(c.mu) == out["mu_before"]
 
     bad = [
         ([str(run_a), str(dst)], "exists"),
@@ -405,6 +413,8 @@ def test_a_forked_run_resumes_at_the_new_mu_from_the_same_policy(template, run_a
         ([str(run_a), str(tmp_path / "i"), "--set", "ppo.num_envs=32"], "changes the training"),
         ([str(run_a), str(tmp_path / "j"), "--set", "seed=3"], "takes ppo.* and env.*"),
         ([str(run_a), str(tmp_path / "k"), "--set", "ppo.no_such=1"], "no_such"),
+        ([str(run_a), str(tmp_path / "l"), "--curriculum-metric", "landed_flip"], "one of"),
+        ([str(run_a), str(tmp_path / "n"), "--curriculum-metric", "success"], "needs a curr"),
     ]
     for argv, why in bad:
         err = io.StringIO()
@@ -416,7 +426,7 @@ def test_a_forked_run_resumes_at_the_new_mu_from_the_same_policy(template, run_a
             fork_run.main()
         assert e.value.code == 2 and why in err.getvalue(), (argv, err.getvalue())
         assert len(err.getvalue().strip().splitlines()) == 1
-    assert not any((tmp_path / n).exists() for n in "bcdefghijk")
+    assert not any((tmp_path / n).exists() for n in "bcdefghijkln")
 
 
 def test_a_noise_curve_recovers_the_mode_as_the_noise_goes_to_zero(run_a, tmp_path):
@@ -514,6 +524,47 @@ def test_curriculum_retreat_steps_mu_down_inside_the_iteration(cfg):
     assert (float(after.mu), int(after.retreat.failed_windows)) == (0.25, 0)
     row = curriculum_row(run.env.task.curriculum, after)
     assert (row["mu"], row["retreat_failed_windows"], row["peak_mu"]) == (0.25, 0, 0.75)
+
+
+def test_the_curriculum_can_judge_the_success_rate_instead_of_the_return(cfg):
+    """--curriculum-metric success: the jitted rule compares the window's success rate, not
+    its mean return, with the threshold. Half the envs end a tracking episode within the
+    tolerance: a threshold just under 1/2 advances mu and one just over it holds it, where
+    the return (~100) would have advanced both."""
+    from mjx_skills.curricula import threshold
+    from mjx_skills.tasks import locomotion
+
+    run = Run.build(override(cfg, curriculum_metric="success", curriculum_threshold=0.5))
+    state = jax.device_get(run.initial_state())
+    n = cfg.ppo.num_envs
+    memory = locomotion.Memory(
+        error_sum=jnp.where(jnp.arange(n) < n // 2, 0.0, 1e6),  # on target / far off it
+        steps=jnp.full(n, 10 * locomotion.SETTLE_STEPS, jnp.int32),
+    )
+    start = state.replace(
+        env_state=state.env_state.replace(
+            steps=jnp.full(n, run.env.task.episode_length - 4, jnp.int32),  # all end now
+            mu=jnp.full(n, 0.5, jnp.float32),
+            memory=memory,
+            episode_return=jnp.full(n, 100.0, jnp.float32),
+        ),
+        curriculum=threshold.init(threshold=0.5, step=0.25, mu=0.5),
+    )
+    start = jax.tree.map(np.array, start)  # the iteration donates its input: copy per call
+
+    def decide(r_bar: float):
+        s = start.replace(curriculum=start.curriculum.replace(threshold=jnp.float32(r_bar)))
+        s, metrics = run.iteration(ppo.shard_state(jax.tree.map(np.array, s), run.mesh))
+        return jax.device_get((s.curriculum, metrics))
+
+    under, metrics = decide(0.49)
+    assert (float(metrics["episodes"]), float(metrics["success_sum"])) == (n, n // 2)
+    assert float(metrics["return_sum"]) / n > 99.0
+    assert float(under.last_mean_return) == 0.5 and float(under.mu) == 0.75
+    over, _ = decide(0.51)
+    assert float(over.mu) == 0.5 and int(over.advances) == 0
+    row = curriculum_row(run.env.task.curriculum, over, "success")
+    assert row["curriculum_success"] == 0.5 and "curriculum_return" not in row
 
 
 def test_entropy_cost_follows_mu_when_a_final_one_is_set():

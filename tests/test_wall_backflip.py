@@ -130,6 +130,15 @@ def test_registered():
     s = TASKS["wall_backflip"].summary()
     assert s["curriculum"] == "environment-driven: wall angle 45 -> 90 deg"
     assert s["scene"] == "scene_wall.xml"
+    # what --curriculum-metric may judge: the return, the success and each episode stat
+    assert s["curriculum_metrics"] == [
+        "return",
+        "success",
+        "airborne_rotation",
+        "landed_flip",
+        "max_rotation",
+        "touched_wall",
+    ]
 
 
 # --- reward terms ----------------------------------------------------------------------
