@@ -82,7 +82,9 @@ WEIGHTS = {
 # penalty ramp to 0.22 in 80 min (wall_backflip_rbar_5_cap_0.3), where a fall costing 10
 # held it 840 iterations. At a cost of 4 mu climbed to the vertical wall and 0.7, but the
 # landings fell from ~30 % to 6-9 %: R_bar on the return cannot tell a landing from a cheap
-# fall (wall_backflip_rbar_5_cap_0.3_penalty_4).
+# fall (wall_backflip_rbar_5_cap_0.3_penalty_4). Judging the landed share instead
+# (--curriculum-metric landed_flip --curriculum-threshold 0.25) kept 13-20 % up the wall
+# and, from mu 0.7, brought them back to 15 % and on to 0.8 (wall_backflip_landing_gate_*).
 THRESHOLD = 7.0
 STEP = 0.02
 # Joint-target reach, rad per unit of action (the default is 0.5), as the backflip's. CPU,
