@@ -7,6 +7,7 @@ compiled, except one subprocess test of the installed console script.
 
 from __future__ import annotations
 
+import functools
 import json
 import os
 import shutil
@@ -30,6 +31,13 @@ def in_tmp(tmp_path, monkeypatch):
 
 def listing(path) -> list[str]:
     return sorted(str(p.relative_to(path)) for p in path.rglob("*"))
+
+
+def train_config(task: str, *flags: str):
+    """The config `mjx-skills train TASK FLAGS...` asks for (parsed, not run)."""
+    from mjx_skills.cli import _train_config, build_parser
+
+    return _train_config(build_parser().parse_args(["train", task, *flags]))
 
 
 def usage_error(capsys, argv: list[str]) -> str:
@@ -258,17 +266,14 @@ def test_tasks_json(capsys):
 
 @pytest.mark.parametrize("flag, scale", [([], None), (["--action-scale", "0.3"], 0.3)])
 def test_action_scale_flag_reaches_the_config(flag, scale):
-    from mjx_skills.cli import _train_config, build_parser
-
-    args = build_parser().parse_args(["train", "backflip", "--preset", "tiny", *flag])
-    assert _train_config(args).env.action_scale == scale  # None: the task's, set by Run.build
+    assert (
+        train_config("backflip", "--preset", "tiny", *flag).env.action_scale == scale
+    )  # None: the task's, set by Run.build
 
 
 def test_entropy_flags_reach_the_config():
     """`--entropy-cost` sets the fixed cost, `--entropy-cost-final` the one at mu = 1."""
-    from mjx_skills.cli import _train_config, build_parser
-
-    parse = lambda *a: _train_config(build_parser().parse_args(["train", "backflip", *a]))  # noqa: E731
+    parse = functools.partial(train_config, "backflip")
     config = parse("--entropy-cost", "1e-3")
     assert (config.ppo.entropy_cost, config.ppo.entropy_cost_final) == (1e-3, None)
     config = parse("--entropy-cost", "0.02", "--entropy-cost-final", "0.002")
@@ -281,9 +286,7 @@ def test_entropy_flags_reach_the_config():
 
 def test_curriculum_metric_reaches_the_config():
     """`--curriculum-metric` names what the threshold rule judges; the return unless set."""
-    from mjx_skills.cli import _train_config, build_parser
-
-    parse = lambda *a: _train_config(build_parser().parse_args(["train", "wall_backflip", *a]))  # noqa: E731
+    parse = functools.partial(train_config, "wall_backflip")
     assert parse().curriculum_metric == "return"
     gated = parse("--curriculum-metric", "landed_flip", "--curriculum-threshold", "0.25")
     assert (gated.curriculum_metric, gated.curriculum_threshold) == ("landed_flip", 0.25)
@@ -291,10 +294,7 @@ def test_curriculum_metric_reaches_the_config():
 
 def test_flip_preset_reaches_the_config():
     """`--preset flip`: the backflip's GPU recipe (few envs, many iterations), flags on top."""
-    from mjx_skills.cli import _train_config, build_parser
-
-    args = build_parser().parse_args(["train", "backflip", "--preset", "flip", "--seed", "2"])
-    config = _train_config(args)
+    config = train_config("backflip", "--preset", "flip", "--seed", "2")
     assert (config.ppo.num_envs, config.ppo.unroll_length, config.ppo.learning_rate) == (
         128,
         32,
