@@ -117,8 +117,10 @@ class TrainConfig:
         if retreat is not None:
             r_bar = self.curriculum_r_bar()
             if not (math.isfinite(retreat) and retreat < r_bar):
+                judged = "" if self.curriculum_metric == "return" else f" {self.curriculum_metric}"
                 raise ValueError(
-                    f"curriculum retreat must be finite and below R_bar ({r_bar:g}), got {retreat}"
+                    f"curriculum retreat must be finite and below R_bar ({r_bar:g}{judged}), "
+                    f"got {retreat}"
                 )
         for name in ("patience", "depth"):
             value = getattr(self, f"curriculum_retreat_{name}")

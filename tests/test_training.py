@@ -689,6 +689,16 @@ def test_curriculum_retreat_must_be_below_r_bar(cfg, retreat):
     override(cfg, task="running_jump", curriculum_retreat=5.4).validate()  # R_bar 5.5
 
 
+def test_curriculum_retreat_is_judged_in_the_metrics_units(cfg):
+    """Judging the landed share, R_bar and the retreat are shares: the error names it."""
+    judged = override(
+        cfg, task="wall_backflip", curriculum_metric="landed_flip", curriculum_threshold=0.25
+    )
+    with pytest.raises(ValueError, match=r"below R_bar \(0.25 landed_flip\), got 0.3"):
+        override(judged, curriculum_retreat=0.3).validate()
+    override(judged, curriculum_retreat=0.1).validate()
+
+
 def test_checkpoint_from_before_a_config_field_existed(cfg, template, run_a, tmp_path):
     """A run saved before ppo.desired_kl existed trained at a fixed rate, the field's
     default: it resumes (it read as 'another run: desired_kl None vs 0.0'), but not into a
