@@ -17,9 +17,9 @@ terms, sign-free with signed weights below:
 The assistive force is a wrench on the trunk (lift and a backward pitching torque),
 applied in a control step when a foot touched the wall in the one before; the
 `assist_gain` option scales it at its fullest (it still fades out to none at mu = 1).
-Success: the feet touch the wall, the trunk turns a full 2 pi backwards (at least pi of
-it off the floor), the robot lands on its feet and stays on them 0.5 s, with zero
-assistive force (only at mu = 1).
+Success: the feet touch the wall, the trunk turns a full 2 pi backwards from its level
+start (at least pi of it off the floor after the touch), the robot lands on its feet and
+stays on them 0.5 s, with zero assistive force (only at mu = 1).
 """
 
 from __future__ import annotations
@@ -104,9 +104,14 @@ class Params:
 @struct.dataclass
 class Memory:
     touched_wall: jax.Array  # a foot has touched the wall (bool)
-    rotation: jax.Array  # backward pitch accumulated since then (rad)
+    # backward pitch accumulated since the episode's start (rad), when the trunk is level,
+    # so a flip back to level is 2 pi however far the robot reared up before its feet met
+    # the wall (counted from the touch, sampled flips at mu 0.84 that had reared up 30 deg
+    # on average ended upright 5.9 rad on: no landing paid, none counted;
+    # benchmarks/results/NOTES.md)
+    rotation: jax.Array
     max_rotation: jax.Array
-    airborne_rotation: jax.Array  # the part of it turned with no foot or calf on the floor
+    airborne_rotation: jax.Array  # the part turned after the touch, no foot or calf down
     upright_steps: jax.Array  # int32, consecutive steps on the feet after the full turn
     held: jax.Array  # HOLD_STEPS reached (bool)
 
@@ -200,7 +205,7 @@ def init_memory() -> Memory:
 
 def update_memory(m: Memory, robot: RobotState, p: Params) -> Memory:
     touched = m.touched_wall | feet_on_wall(robot.contacts)
-    turned = jnp.where(touched, backward_pitch_rate(robot) * CONTROL_DT, 0.0)
+    turned = backward_pitch_rate(robot) * CONTROL_DT
     rotation = m.rotation + turned
     max_rotation = jnp.maximum(m.max_rotation, rotation)
     upright = jnp.where(on_feet_after_turn(max_rotation, robot), m.upright_steps + 1, 0)
@@ -208,7 +213,8 @@ def update_memory(m: Memory, robot: RobotState, p: Params) -> Memory:
         touched_wall=touched,
         rotation=rotation,
         max_rotation=max_rotation,
-        airborne_rotation=m.airborne_rotation + airborne_part(turned, on_floor(robot)),
+        airborne_rotation=m.airborne_rotation
+        + jnp.where(touched, airborne_part(turned, on_floor(robot)), 0.0),
         upright_steps=upright,
         held=m.held | (upright >= HOLD_STEPS),
     )

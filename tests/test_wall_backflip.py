@@ -181,19 +181,29 @@ FLOOR = tuple(range(len(WB.WALL_PAIRS), N))  # feet and calves on the floor
 
 
 def flip(
-    turn=1.02 * WB.FULL_TURN, touch=True, land_on_back=False, hold=60, tumble=False, settle=0.0
+    turn=1.02 * WB.FULL_TURN,
+    touch=True,
+    land_on_back=False,
+    hold=60,
+    tumble=False,
+    settle=0.0,
+    rear=0.0,
 ):
-    """Run up, touch the wall, turn `turn` backwards in 60 steps (in the air, or with a
-    calf on the floor if `tumble`), pitch `settle` rad forwards on the feet over 10 steps
-    (a landing that levels an overshoot out), then stand."""
+    """Run up, rear `rear` rad backwards on the floor over 10 steps, touch the wall, turn
+    `turn` backwards in 60 steps (in the air, or with a calf on the floor if `tumble`),
+    pitch `settle` rad forwards on the feet over 10 steps (a landing that levels an
+    overshoot out), then stand."""
     states = [robot(x=0.02 * i, vx=2.0) for i in range(60)]
-    states.append(robot(x=1.3, vx=0.5, contacts=FEET if touch else ()))
+    states += [
+        robot(x=1.2, pitch=-rear * (i + 1) / 10, pitch_rate=-rear / (10 * DT), contacts=FLOOR)
+        for i in range(10 if rear else 0)
+    ]
+    states.append(robot(x=1.3, vx=0.5, pitch=-rear, contacts=FEET if touch else ()))
     rate = turn / (60 * DT)
     for i in range(60):
         grounded = FLOOR[-1:] if tumble else ()
-        states.append(
-            robot(x=1.3, z=0.5, pitch=-rate * DT * (i + 1), pitch_rate=-rate, contacts=grounded)
-        )
+        pitch = -rear - rate * DT * (i + 1)
+        states.append(robot(x=1.3, z=0.5, pitch=pitch, pitch_rate=-rate, contacts=grounded))
     states += [
         robot(x=1.0, z=0.28, pitch=settle * (i + 1) / 10, pitch_rate=settle / (10 * DT))
         for i in range(10 if settle else 0)
@@ -220,6 +230,20 @@ def test_a_wall_flip_that_overshoots_and_settles_back_level_counts():
     ok, m = play(flip(turn=WB.FULL_TURN + 0.3, settle=0.38))
     assert float(m.rotation) == pytest.approx(WB.FULL_TURN - 0.08, abs=1e-3)
     assert ok
+
+
+def test_a_flip_begun_by_rearing_up_before_the_wall_counts():
+    """The turn is the trunk's since the episode's start (it starts level), not since the
+    wall: sampled at mu 0.84, a CPU-trained policy reared up 30 deg on average before its
+    feet touched the wall, and half of its episodes ended upright after a flip whose
+    turn since the touch was 5.9 rad, short of 2 pi: no landing paid, none counted."""
+    rear = math.radians(30.0)
+    ok, m = play(flip(turn=WB.FULL_TURN - rear + 0.05, rear=rear))
+    assert ok and float(m.max_rotation) == pytest.approx(WB.FULL_TURN + 0.05, abs=1e-3)
+    assert parts(robot(z=0.28), m)["landing_upright"] > 0.0  # the landing pays
+    # rearing alone is no turn: no rotation pays before the feet touch the wall
+    reared = flip(rear=rear, touch=False)[:71]
+    assert sum(parts(r)["pitch_rate"] for r in reared) == 0.0
 
 
 def test_what_does_not_count():
