@@ -18,6 +18,7 @@ might have held it.
                                         [--set ppo.max_action_std=0.3]
                                         [--curriculum-metric landed_flip]
                                         [--curriculum-threshold 0.25]
+                                        [--curriculum-window 4]
 
 `--set` takes any ppo.* or env.* field that leaves the saved state's shapes as they are
 (the noise cap, the entropy cost, the learning rate, the action scale; not the env count,
@@ -30,7 +31,10 @@ with_patient_retreat); left out, the source's retreat carries on as it was.
 
 A curriculum metric or threshold given goes into the saved curriculum state too (the
 threshold is data the jitted rule reads); a new metric also starts an empty window, as
-the episodes pooled so far were judged on another quantity.
+the episodes pooled so far were judged on another quantity. A window given (in units of
+num_envs episodes) changes how many finished episodes each decision pools from the next
+one on; those pooled so far stay (a lucky 128-episode window of a landed share near its
+threshold passes often; four times as many halve its standard error).
 """
 
 from __future__ import annotations
@@ -64,6 +68,7 @@ def fork(
     settings: dict | None = None,
     metric: str | None = None,
     r_bar: float | None = None,
+    window: float | None = None,
 ) -> dict:
     """Write DST and return what it starts from: iteration, mu before and after, options."""
     if mu is not None and not 0.0 <= mu <= 1.0:
@@ -94,6 +99,8 @@ def fork(
         changes["curriculum_metric"] = metric
     if r_bar is not None:
         changes["curriculum_threshold"] = r_bar
+    if window is not None:
+        changes["curriculum_window"] = window
     settings = settings or {}
     if not all(name.startswith(("ppo.", "env.")) for name in settings):
         raise ValueError(f"--set takes ppo.* and env.* fields, got {', '.join(settings)}")
@@ -128,6 +135,7 @@ def fork(
         "settings": settings,
         "curriculum_metric": new_run.config.curriculum_metric,
         "curriculum_threshold": new_run.config.curriculum_r_bar(),
+        "curriculum_min_episodes": new_run.config.curriculum_min_episodes(),
     }
 
 
@@ -165,6 +173,12 @@ def main() -> None:
     parser.add_argument(
         "--curriculum-threshold", type=float, metavar="T", help="the rule's threshold, in its units"
     )
+    parser.add_argument(
+        "--curriculum-window",
+        type=float,
+        metavar="W",
+        help="episodes each decision pools, in units of num_envs",
+    )
     add_set_argument(parser, "a ppo.* or env.* field, e.g. ppo.max_action_std=0.3 (repeatable)")
     args = parser.parse_args()
     if args.dst.exists():  # checked here: a failed fork removes DST, so it must be new
@@ -184,6 +198,7 @@ def main() -> None:
                 dict(args.settings),
                 args.curriculum_metric,
                 args.curriculum_threshold,
+                args.curriculum_window,
             )
             print(json.dumps(started))
             return

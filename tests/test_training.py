@@ -396,6 +396,14 @@ def test_a_forked_run_resumes_at_the_new_mu_from_the_same_policy(template, run_a
     c = checkpoint.restore_latest(tmp_path / "m", template, expect=expect).state.curriculum
     assert (float(c.threshold), float(c.last_episodes)) == (0.5, 0.0)
     assert np.isnan(float(c.last_mean_return)) and float(c.mu) == out["mu_before"]
+    # a wider window: each decision pools more episodes, from those pooled so far on
+    wide = fork_run.fork(run_a, tmp_path / "w", None, {}, window=4.0)
+    wide_run = Run.build(fork_run.load_run_config(tmp_path / "w"))
+    assert wide["curriculum_min_episodes"] == 4.0 * wide_run.config.ppo.num_envs
+    assert wide_run.config.curriculum_window == 4.0
+    expect = wide_run.checkpoint_identity()
+    kept = checkpoint.restore_latest(tmp_path / "w", template, expect=expect).state.curriculum
+    assert float(kept.last_episodes) == float(source.state.curriculum.last_episodes)
 
     bad = [
         ([str(run_a), str(dst)], "exists"),
@@ -415,6 +423,7 @@ def test_a_forked_run_resumes_at_the_new_mu_from_the_same_policy(template, run_a
         ([str(run_a), str(tmp_path / "k"), "--set", "ppo.no_such=1"], "no_such"),
         ([str(run_a), str(tmp_path / "l"), "--curriculum-metric", "landed_flip"], "one of"),
         ([str(run_a), str(tmp_path / "n"), "--curriculum-metric", "success"], "needs a curr"),
+        ([str(run_a), str(tmp_path / "o"), "--curriculum-window=-1"], "curriculum window must"),
     ]
     for argv, why in bad:
         err = io.StringIO()
@@ -426,7 +435,7 @@ def test_a_forked_run_resumes_at_the_new_mu_from_the_same_policy(template, run_a
             fork_run.main()
         assert e.value.code == 2 and why in err.getvalue(), (argv, err.getvalue())
         assert len(err.getvalue().strip().splitlines()) == 1
-    assert not any((tmp_path / n).exists() for n in "bcdefghijkln")
+    assert not any((tmp_path / n).exists() for n in "bcdefghijklno")
 
 
 def test_a_noise_curve_recovers_the_mode_as_the_noise_goes_to_zero(run_a, tmp_path):
