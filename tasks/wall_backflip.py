@@ -84,7 +84,8 @@ WEIGHTS = {
 # landings fell from ~30 % to 6-9 %: R_bar on the return cannot tell a landing from a cheap
 # fall (wall_backflip_rbar_5_cap_0.3_penalty_4). Judging the landed share instead
 # (--curriculum-metric landed_flip --curriculum-threshold 0.25) kept 13-20 % up the wall
-# and, from mu 0.7, brought them back to 15 % and on to 0.8 (wall_backflip_landing_gate_*).
+# and, from mu 0.7, brought them back to 15 % and on to 0.8 (wall_backflip_landing_gate_*;
+# those shares undercount: the turn was then counted from the wall touch, see Memory).
 THRESHOLD = 7.0
 STEP = 0.02
 # Joint-target reach, rad per unit of action (the default is 0.5), as the backflip's. CPU,
