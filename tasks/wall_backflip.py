@@ -107,8 +107,8 @@ class Memory:
     touched_wall: jax.Array  # a foot has touched the wall (bool)
     # backward pitch accumulated since the episode's start (rad), when the trunk is level,
     # so a flip back to level is 2 pi however far the robot reared up before its feet met
-    # the wall (counted from the touch, sampled flips at mu 0.84 that had reared up 30 deg
-    # on average ended upright 5.9 rad on: no landing paid, none counted;
+    # the wall (counted from the touch, sampled flips at mu 0.84 that had reared up ~25 deg
+    # on average ended upright ~5.9 rad on: no landing paid, none counted;
     # benchmarks/results/NOTES.md)
     rotation: jax.Array
     max_rotation: jax.Array

@@ -234,16 +234,19 @@ def test_a_wall_flip_that_overshoots_and_settles_back_level_counts():
 
 def test_a_flip_begun_by_rearing_up_before_the_wall_counts():
     """The turn is the trunk's since the episode's start (it starts level), not since the
-    wall: sampled at mu 0.84, a CPU-trained policy reared up 30 deg on average before its
-    feet touched the wall, and half of its episodes ended upright after a flip whose
-    turn since the touch was 5.9 rad, short of 2 pi: no landing paid, none counted."""
+    wall: sampled at mu 0.84, a CPU-trained policy reared up ~25 deg on average before its
+    feet touched the wall, and many of its episodes ended upright after a flip whose turn
+    since the touch was ~5.9 rad, short of 2 pi: no landing paid, none counted."""
     rear = math.radians(30.0)
     ok, m = play(flip(turn=WB.FULL_TURN - rear + 0.05, rear=rear))
     assert ok and float(m.max_rotation) == pytest.approx(WB.FULL_TURN + 0.05, abs=1e-3)
     assert parts(robot(z=0.28), m)["landing_upright"] > 0.0  # the landing pays
-    # rearing alone is no turn: no rotation pays before the feet touch the wall
-    reared = flip(rear=rear, touch=False)[:71]
-    assert sum(parts(r)["pitch_rate"] for r in reared) == 0.0
+    # rearing alone pays no rotation: the pitch rate pays only once the feet touched the wall
+    m, paid = WB.init_memory(), 0.0
+    for r in flip(rear=rear, touch=False)[:71]:  # the run-up and the rearing
+        paid += parts(r, m)["pitch_rate"]
+        m = WB.update_memory(m, r, WB.params(jnp.float32(1.0)))
+    assert paid == 0.0 and float(m.rotation) == pytest.approx(rear, abs=1e-3)
 
 
 def test_what_does_not_count():
