@@ -266,9 +266,8 @@ def test_tasks_json(capsys):
 
 @pytest.mark.parametrize("flag, scale", [([], None), (["--action-scale", "0.3"], 0.3)])
 def test_action_scale_flag_reaches_the_config(flag, scale):
-    assert (
-        train_config("backflip", "--preset", "tiny", *flag).env.action_scale == scale
-    )  # None: the task's, set by Run.build
+    config = train_config("backflip", "--preset", "tiny", *flag)
+    assert config.env.action_scale == scale  # None: the task's, set by Run.build
 
 
 def test_entropy_flags_reach_the_config():
