@@ -10,6 +10,9 @@ terms, sign-free with signed weights below:
   (half of it while a foot or calf is on the floor: a flip, not a tumble; as the flips);
 - `landing_upright`: after the full turn, how upright the trunk is (`posture.uprightness`:
   1 level, 1/2 at 20 deg; graded, so a landing pitched back learns to level out);
+- `overturn_rate`: backward pitch rate after the full turn, a cost (the `overturn_cost`
+  option, per rad turned past 2 pi; off by default): a landing that keeps the flip's spin
+  rears back onto the hind legs and never holds its feet;
 - `joint_torque_l2`;
 - early termination (the trunk hits the ground, the robot leaves the lane): a fixed
   penalty, or with the `penalty_ramp` option one phased in from 0 over the first stretch
@@ -68,6 +71,7 @@ WEIGHTS = {
     "run_at_wall": 1.0,
     "pitch_rate": 1.0,
     "landing_upright": 2.0,
+    "overturn_rate": 0.0,  # -overturn_cost
     "joint_torque_l2": -2e-4,
 }
 # R_bar: a run-up at ~2.5 m/s earns ~1.5 before the wall (0.6 s), a full turn ~6.3 of pitch
@@ -178,14 +182,27 @@ def landing_upright(robot: RobotState, m: Memory) -> jax.Array:
     return jnp.where(m.max_rotation >= FULL_TURN, uprightness(robot), 0.0)
 
 
-def reward(robot: RobotState, action: jax.Array, last_action: jax.Array, p: Params, m: Memory):
+def overturn_rate(robot: RobotState, m: Memory) -> jax.Array:
+    rate = jnp.clip(backward_pitch_rate(robot), 0.0, MAX_PITCH_RATE)
+    return jnp.where(m.max_rotation >= FULL_TURN, rate, 0.0)
+
+
+def reward(
+    robot: RobotState,
+    action: jax.Array,
+    last_action: jax.Array,
+    p: Params,
+    m: Memory,
+    weights: dict[str, float] = WEIGHTS,
+):
     terms = {
         "run_at_wall": run_at_wall(robot, m),
         "pitch_rate": pitch_rate(robot, m),
         "landing_upright": landing_upright(robot, m),
+        "overturn_rate": overturn_rate(robot, m),
         "joint_torque_l2": joint_torque_l2(robot),
     }
-    return weighted_reward(terms, WEIGHTS, CONTROL_DT)
+    return weighted_reward(terms, weights, CONTROL_DT)
 
 
 def terminated(robot: RobotState, p: Params) -> jax.Array:
@@ -238,14 +255,17 @@ def make(
     termination_penalty: float = TERMINATION_PENALTY,
     assist_gain: float = 1.0,
     episode_seconds: float = EPISODE_SECONDS,
+    overturn_cost: float = 0.0,
 ) -> Task:
     """The task with a first stretch of mu (`penalty_ramp`, a share of it in [0, 0.5]) that
     phases in the termination penalty from 0 at the easiest wall before the wall rises (0:
     no ramp, the penalty fixed), that penalty's full size (return units), the help at
     its fullest as a multiple of ASSIST_LIFT and ASSIST_PITCH_TORQUE (`assist_gain`; it
-    still fades to 0 at mu = 1), and the episode's length in seconds (the first full turns
+    still fades to 0 at mu = 1), the episode's length in seconds (the first full turns
     come ~1.8 s in; on the CPU 3.5 s landed no more of them than 2.5 s: benchmarks/results/
-    skills_cpu_probes.json, wall_backflip_episode_3.5s)."""
+    skills_cpu_probes.json, wall_backflip_episode_3.5s), and the cost of each rad turned
+    backwards past the full turn (`overturn_rate`'s weight, negated; 1 takes back what
+    the turn paid for it)."""
     if not 0.0 <= penalty_ramp <= 0.5:
         raise ValueError(f"penalty_ramp must be in [0, 0.5], got {penalty_ramp}")
     if not 0.0 <= termination_penalty <= 100.0:
@@ -254,6 +274,9 @@ def make(
         raise ValueError(f"assist_gain must be in (0, 4], got {assist_gain}")
     if not 1.5 <= episode_seconds <= 10.0:
         raise ValueError(f"episode_seconds must be in [1.5, 10], got {episode_seconds}")
+    if not 0.0 <= overturn_cost <= 10.0:
+        raise ValueError(f"overturn_cost must be in [0, 10], got {overturn_cost}")
+    weights = WEIGHTS | {"overturn_rate": -overturn_cost}
     task_params = functools.partial(
         params,
         penalty_ramp=penalty_ramp,
@@ -278,7 +301,7 @@ def make(
             },
         ),
         params=task_params,
-        reward=reward,
+        reward=functools.partial(reward, weights=weights),
         terminated=terminated,
         init_memory=init_memory,
         update_memory=update_memory,

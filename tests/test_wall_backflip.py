@@ -174,6 +174,27 @@ def test_landing_upright_pays_after_the_turn():
     assert parts(robot(pitch=2.5), done)["landing_upright"] == pytest.approx(0.0, abs=1e-7)
 
 
+def test_turning_on_past_the_full_turn_costs_what_the_option_asks():
+    """`overturn_cost` charges each rad of backward pitch after the full turn (the spin a
+    landing must stop), clipped like the pitch rate's reward; pitching forwards to level
+    out is free, and the turn itself is not charged. Off by default."""
+    task = WB.make(overturn_cost=1.5)
+    p = task.params(jnp.float32(0.5))
+
+    def cost(r, m) -> float:
+        return float(task.reward(r, jnp.zeros(12), jnp.zeros(12), p, m)[1]["overturn_rate"])
+
+    done = TOUCHED.replace(max_rotation=jnp.float32(WB.FULL_TURN + 0.1))
+    assert cost(robot(pitch_rate=-4.0), done) == pytest.approx(-1.5 * 4.0 * DT)
+    assert cost(robot(pitch_rate=-99.0), done) == pytest.approx(-1.5 * WB.MAX_PITCH_RATE * DT)
+    assert cost(robot(pitch_rate=4.0), done) == 0.0  # levelling out forwards
+    assert cost(robot(pitch_rate=-4.0), TOUCHED) == 0.0  # still turning
+    assert "overturn_rate" not in parts(robot(pitch_rate=-4.0), done)  # default: no cost
+    for bad in (-1.0, 11.0, float("nan")):
+        with pytest.raises(ValueError, match="overturn_cost"):
+            WB.make(overturn_cost=bad)
+
+
 # --- success on synthetic trajectories ---------------------------------------------------
 
 
