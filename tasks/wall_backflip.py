@@ -265,7 +265,9 @@ def make(
     come ~1.8 s in; on the CPU 3.5 s landed no more of them than 2.5 s: benchmarks/results/
     skills_cpu_probes.json, wall_backflip_episode_3.5s), and the cost of each rad turned
     backwards past the full turn (`overturn_rate`'s weight, negated; 1 takes back what
-    the turn paid for it)."""
+    the turn paid for it; at 1 on the CPU the landings at 42-48 N of help collapsed as
+    without it, the turn shrinking short of 2 pi: benchmarks/results/
+    skills_cpu_probes.json, wall_backflip_overturn_cost_1)."""
     if not 0.0 <= penalty_ramp <= 0.5:
         raise ValueError(f"penalty_ramp must be in [0, 0.5], got {penalty_ramp}")
     if not 0.0 <= termination_penalty <= 100.0:
