@@ -256,6 +256,7 @@ def make(
     assist_gain: float = 1.0,
     episode_seconds: float = EPISODE_SECONDS,
     overturn_cost: float = 0.0,
+    landing_weight: float = WEIGHTS["landing_upright"],
 ) -> Task:
     """The task with a first stretch of mu (`penalty_ramp`, a share of it in [0, 0.5]) that
     phases in the termination penalty from 0 at the easiest wall before the wall rises (0:
@@ -267,7 +268,8 @@ def make(
     backwards past the full turn (`overturn_rate`'s weight, negated; 1 takes back what
     the turn paid for it; at 1 on the CPU the landings at 42-48 N of help collapsed as
     without it, the turn shrinking short of 2 pi: benchmarks/results/
-    skills_cpu_probes.json, wall_backflip_overturn_cost_1)."""
+    skills_cpu_probes.json, wall_backflip_overturn_cost_1), and `landing_upright`'s
+    weight (per second on the feet after the turn)."""
     if not 0.0 <= penalty_ramp <= 0.5:
         raise ValueError(f"penalty_ramp must be in [0, 0.5], got {penalty_ramp}")
     if not 0.0 <= termination_penalty <= 100.0:
@@ -278,7 +280,9 @@ def make(
         raise ValueError(f"episode_seconds must be in [1.5, 10], got {episode_seconds}")
     if not 0.0 <= overturn_cost <= 10.0:
         raise ValueError(f"overturn_cost must be in [0, 10], got {overturn_cost}")
-    weights = WEIGHTS | {"overturn_rate": -overturn_cost}
+    if not 0.0 <= landing_weight <= 100.0:
+        raise ValueError(f"landing_weight must be in [0, 100], got {landing_weight}")
+    weights = WEIGHTS | {"overturn_rate": -overturn_cost, "landing_upright": landing_weight}
     task_params = functools.partial(
         params,
         penalty_ramp=penalty_ramp,

@@ -195,6 +195,17 @@ def test_turning_on_past_the_full_turn_costs_what_the_option_asks():
             WB.make(overturn_cost=bad)
 
 
+def test_the_landing_weight_option_scales_landing_upright_alone():
+    task = WB.make(landing_weight=6.0)
+    done = TOUCHED.replace(max_rotation=jnp.float32(WB.FULL_TURN + 0.1))
+    p = task.params(jnp.float32(0.5))
+    got = task.reward(robot(), jnp.zeros(12), jnp.zeros(12), p, done)[1]
+    assert float(got["landing_upright"]) == pytest.approx(6.0 * DT)
+    assert float(got["joint_torque_l2"]) == pytest.approx(parts(robot(), done)["joint_torque_l2"])
+    with pytest.raises(ValueError, match="landing_weight"):
+        WB.make(landing_weight=-1.0)
+
+
 # --- success on synthetic trajectories ---------------------------------------------------
 
 
