@@ -269,7 +269,10 @@ def make(
     the turn paid for it; at 1 on the CPU the landings at 42-48 N of help collapsed as
     without it, the turn shrinking short of 2 pi: benchmarks/results/
     skills_cpu_probes.json, wall_backflip_overturn_cost_1), and `landing_upright`'s
-    weight (per second on the feet after the turn)."""
+    weight (per second on the feet after the turn; at 2 a landing paid 0.2-0.55 of a
+    ~5.5 return, so landing and falling short earned about the same, and a CPU fork at
+    36 N of help drifted to 8 % landed on its mode; at 6 the same fork held 45 %:
+    wall_backflip_landing_weight_6, one seed, not yet the default)."""
     if not 0.0 <= penalty_ramp <= 0.5:
         raise ValueError(f"penalty_ramp must be in [0, 0.5], got {penalty_ramp}")
     if not 0.0 <= termination_penalty <= 100.0:
