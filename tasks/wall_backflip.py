@@ -258,21 +258,26 @@ def make(
     overturn_cost: float = 0.0,
     landing_weight: float = WEIGHTS["landing_upright"],
 ) -> Task:
-    """The task with a first stretch of mu (`penalty_ramp`, a share of it in [0, 0.5]) that
-    phases in the termination penalty from 0 at the easiest wall before the wall rises (0:
-    no ramp, the penalty fixed), that penalty's full size (return units), the help at
-    its fullest as a multiple of ASSIST_LIFT and ASSIST_PITCH_TORQUE (`assist_gain`; it
-    still fades to 0 at mu = 1), the episode's length in seconds (the first full turns
-    come ~1.8 s in; on the CPU 3.5 s landed no more of them than 2.5 s: benchmarks/results/
-    skills_cpu_probes.json, wall_backflip_episode_3.5s), and the cost of each rad turned
-    backwards past the full turn (`overturn_rate`'s weight, negated; 1 takes back what
-    the turn paid for it; at 1 on the CPU the landings at 42-48 N of help collapsed as
-    without it, the turn shrinking short of 2 pi: benchmarks/results/
-    skills_cpu_probes.json, wall_backflip_overturn_cost_1), and `landing_upright`'s
-    weight (per second on the feet after the turn; at 2 a landing paid 0.2-0.55 of a
-    ~5.5 return, so landing and falling short earned about the same, and a CPU fork at
-    36 N of help drifted to 8 % landed on its mode; at 6 the same fork held 45 %:
-    wall_backflip_landing_weight_6, one seed, not yet the default)."""
+    """The task, with its options:
+    - `penalty_ramp`: the first stretch of mu (a share of it in [0, 0.5]) that phases in
+      the termination penalty from 0 at the easiest wall before the wall rises (0: no
+      ramp, the penalty fixed);
+    - `termination_penalty`: that penalty's full size (return units);
+    - `assist_gain`: the help at its fullest, a multiple of ASSIST_LIFT and
+      ASSIST_PITCH_TORQUE (it still fades to 0 at mu = 1);
+    - `episode_seconds`: the first full turns come ~1.8 s in; on the CPU 3.5 s landed no
+      more of them than 2.5 s (benchmarks/results/skills_cpu_probes.json,
+      wall_backflip_episode_3.5s);
+    - `overturn_cost`: the cost of each rad turned backwards past the full turn
+      (`overturn_rate`'s weight, negated; 1 takes back what the turn paid for it). At 1
+      on the CPU the landings at 42-48 N of help collapsed as without it, the turn
+      shrinking short of 2 pi (wall_backflip_overturn_cost_1);
+    - `landing_weight`: `landing_upright`'s weight, per second on the feet after the
+      turn. At 2 a landing paid 0.2-0.55 of a ~5.5 return, so landing and falling short
+      earned about the same, and a CPU fork at 36 N of help drifted to 8 % landed on its
+      mode; at 6 the same fork held 45 % (wall_backflip_landing_weight_6: one seed, not
+      yet the default).
+    """
     if not 0.0 <= penalty_ramp <= 0.5:
         raise ValueError(f"penalty_ramp must be in [0, 0.5], got {penalty_ramp}")
     if not 0.0 <= termination_penalty <= 100.0:

@@ -144,6 +144,7 @@ def test_registered():
 # --- reward terms ----------------------------------------------------------------------
 
 TOUCHED = WB.init_memory().replace(touched_wall=jnp.asarray(True))
+TURNED = TOUCHED.replace(max_rotation=jnp.float32(WB.FULL_TURN + 0.1))  # the full turn done
 
 
 def test_running_at_the_wall_pays_until_the_feet_touch_it():
@@ -184,12 +185,11 @@ def test_turning_on_past_the_full_turn_costs_what_the_option_asks():
     def cost(r, m) -> float:
         return float(task.reward(r, jnp.zeros(12), jnp.zeros(12), p, m)[1]["overturn_rate"])
 
-    done = TOUCHED.replace(max_rotation=jnp.float32(WB.FULL_TURN + 0.1))
-    assert cost(robot(pitch_rate=-4.0), done) == pytest.approx(-1.5 * 4.0 * DT)
-    assert cost(robot(pitch_rate=-99.0), done) == pytest.approx(-1.5 * WB.MAX_PITCH_RATE * DT)
-    assert cost(robot(pitch_rate=4.0), done) == 0.0  # levelling out forwards
+    assert cost(robot(pitch_rate=-4.0), TURNED) == pytest.approx(-1.5 * 4.0 * DT)
+    assert cost(robot(pitch_rate=-99.0), TURNED) == pytest.approx(-1.5 * WB.MAX_PITCH_RATE * DT)
+    assert cost(robot(pitch_rate=4.0), TURNED) == 0.0  # levelling out forwards
     assert cost(robot(pitch_rate=-4.0), TOUCHED) == 0.0  # still turning
-    assert "overturn_rate" not in parts(robot(pitch_rate=-4.0), done)  # default: no cost
+    assert "overturn_rate" not in parts(robot(pitch_rate=-4.0), TURNED)  # default: no cost
     for bad in (-1.0, 11.0, float("nan")):
         with pytest.raises(ValueError, match="overturn_cost"):
             WB.make(overturn_cost=bad)
@@ -197,11 +197,10 @@ def test_turning_on_past_the_full_turn_costs_what_the_option_asks():
 
 def test_the_landing_weight_option_scales_landing_upright_alone():
     task = WB.make(landing_weight=6.0)
-    done = TOUCHED.replace(max_rotation=jnp.float32(WB.FULL_TURN + 0.1))
     p = task.params(jnp.float32(0.5))
-    got = task.reward(robot(), jnp.zeros(12), jnp.zeros(12), p, done)[1]
+    got = task.reward(robot(), jnp.zeros(12), jnp.zeros(12), p, TURNED)[1]
     assert float(got["landing_upright"]) == pytest.approx(6.0 * DT)
-    assert float(got["joint_torque_l2"]) == pytest.approx(parts(robot(), done)["joint_torque_l2"])
+    assert float(got["joint_torque_l2"]) == pytest.approx(parts(robot(), TURNED)["joint_torque_l2"])
     with pytest.raises(ValueError, match="landing_weight"):
         WB.make(landing_weight=-1.0)
 
