@@ -167,24 +167,32 @@ def backward_pitch_rate(robot: RobotState) -> jax.Array:
     return -robot.trunk_ang_vel[1]  # nose-up is negative about the trunk's y (left) axis
 
 
+def paid_pitch_rate(robot: RobotState) -> jax.Array:
+    """The backward pitch rate that rewards and costs read: none forwards, capped."""
+    return jnp.clip(backward_pitch_rate(robot), 0.0, MAX_PITCH_RATE)
+
+
+def turn_done(m: Memory) -> jax.Array:
+    """The full 2 pi has been reached this episode (the furthest rotation, not the total)."""
+    return m.max_rotation >= FULL_TURN
+
+
 # Reward terms: sign-free, named <quantity>[_<kernel>].
 def run_at_wall(robot: RobotState, m: Memory) -> jax.Array:
     return jnp.where(m.touched_wall, 0.0, forward_velocity(robot, MAX_SPEED))
 
 
 def pitch_rate(robot: RobotState, m: Memory) -> jax.Array:
-    rate = jnp.clip(backward_pitch_rate(robot), 0.0, MAX_PITCH_RATE)
-    rate = flight_weighted(rate, on_floor(robot))
-    return jnp.where(m.touched_wall & (m.max_rotation < FULL_TURN), rate, 0.0)
+    rate = flight_weighted(paid_pitch_rate(robot), on_floor(robot))
+    return jnp.where(m.touched_wall & ~turn_done(m), rate, 0.0)
 
 
 def landing_upright(robot: RobotState, m: Memory) -> jax.Array:
-    return jnp.where(m.max_rotation >= FULL_TURN, uprightness(robot), 0.0)
+    return jnp.where(turn_done(m), uprightness(robot), 0.0)
 
 
 def overturn_rate(robot: RobotState, m: Memory) -> jax.Array:
-    rate = jnp.clip(backward_pitch_rate(robot), 0.0, MAX_PITCH_RATE)
-    return jnp.where(m.max_rotation >= FULL_TURN, rate, 0.0)
+    return jnp.where(turn_done(m), paid_pitch_rate(robot), 0.0)
 
 
 def reward(
@@ -241,7 +249,7 @@ def update_memory(m: Memory, robot: RobotState, p: Params) -> Memory:
 def landed_flip(m: Memory) -> jax.Array:
     """The flip off the wall, landed and held on the feet, with or without help: success
     but for the help, which is gone only at mu = 1, so before that progress reads here."""
-    flipped = (m.max_rotation >= FULL_TURN) & (m.airborne_rotation >= AIRBORNE_TURN)
+    flipped = turn_done(m) & (m.airborne_rotation >= AIRBORNE_TURN)
     return m.touched_wall & flipped & m.held
 
 
