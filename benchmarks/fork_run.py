@@ -19,6 +19,7 @@ might have held it.
                                         [--curriculum-metric landed_flip]
                                         [--curriculum-threshold 0.25]
                                         [--curriculum-window 4]
+                                        [--seed 1]
 
 `--set` takes any ppo.* or env.* field that leaves the saved state's shapes as they are
 (the noise cap, the entropy cost, the learning rate, the action scale; not the env count,
@@ -35,6 +36,10 @@ the episodes pooled so far were judged on another quantity. A window given (in u
 num_envs episodes) changes how many finished episodes each decision pools from the next
 one on; those pooled so far stay (a lucky 128-episode window of a landed share near its
 threshold passes often; four times as many halve its standard error).
+
+A seed given draws the fork's sampling noise, minibatch order and resets afresh (its keys,
+and the config's seed that the evals' keys come from), so two forks of one checkpoint
+that differ only in the seed tell a setting's effect from one stream's luck.
 """
 
 from __future__ import annotations
@@ -46,6 +51,7 @@ import pathlib
 import shutil
 import sys
 
+import jax
 import jax.numpy as jnp
 from skills import add_set_argument  # benchmarks/, this script's folder
 
@@ -69,6 +75,7 @@ def fork(
     metric: str | None = None,
     r_bar: float | None = None,
     window: float | None = None,
+    seed: int | None = None,
 ) -> dict:
     """Write DST and return what it starts from: iteration, mu before and after, options."""
     if mu is not None and not 0.0 <= mu <= 1.0:
@@ -101,11 +108,15 @@ def fork(
         changes["curriculum_threshold"] = r_bar
     if window is not None:
         changes["curriculum_window"] = window
+    if seed is not None:
+        changes["seed"] = seed
     settings = settings or {}
     if not all(name.startswith(("ppo.", "env.")) for name in settings):
         raise ValueError(f"--set takes ppo.* and env.* fields, got {', '.join(settings)}")
     new_config = override(dataclasses.replace(config, **changes), **settings)
     new_run = Run.build(new_config)  # validates the changes
+    if seed is not None:
+        state = _reseeded(state, seed, restored.step)
     if settings and not checkpoint.same_shapes(state, new_run.initial_state()):
         names = ", ".join(settings)
         raise ValueError(f"--set {names} changes the training state's shapes; a fork keeps them")
@@ -136,7 +147,16 @@ def fork(
         "curriculum_metric": new_run.config.curriculum_metric,
         "curriculum_threshold": new_run.config.curriculum_r_bar(),
         "curriculum_min_episodes": new_run.config.curriculum_min_episodes(),
+        "seed": new_run.config.seed,
     }
+
+
+def _reseeded(state, seed: int, step: int):
+    """The state with fresh keys from `seed`: the training loop's (sampling, minibatches)
+    and each env's (its resets' start states), so no stream of the source carries on."""
+    train_key, env_key = jax.random.split(jax.random.fold_in(jax.random.PRNGKey(seed), step))
+    env_keys = jax.random.split(env_key, state.env_state.key.shape[0])
+    return state.replace(key=train_key, env_state=state.env_state.replace(key=env_keys))
 
 
 def _judging(curriculum, old, new):
@@ -179,6 +199,7 @@ def main() -> None:
         metavar="W",
         help="episodes each decision pools, in units of num_envs",
     )
+    parser.add_argument("--seed", type=int, help="draw the fork's randomness afresh from this seed")
     add_set_argument(parser, "a ppo.* or env.* field, e.g. ppo.max_action_std=0.3 (repeatable)")
     args = parser.parse_args()
     if args.dst.exists():  # checked here: a failed fork removes DST, so it must be new
@@ -199,6 +220,7 @@ def main() -> None:
                 args.curriculum_metric,
                 args.curriculum_threshold,
                 args.curriculum_window,
+                args.seed,
             )
             print(json.dumps(started))
             return

@@ -404,6 +404,17 @@ def test_a_forked_run_resumes_at_the_new_mu_from_the_same_policy(template, run_a
     expect = wide_run.checkpoint_identity()
     kept = checkpoint.restore_latest(tmp_path / "w", template, expect=expect).state.curriculum
     assert float(kept.last_episodes) == float(source.state.curriculum.last_episodes)
+    # another seed: the same policy, a fresh key, the seed in the config the evals read
+    reseeded = fork_run.fork(run_a, tmp_path / "z", None, {}, seed=7)
+    seeded_run = Run.build(fork_run.load_run_config(tmp_path / "z"))
+    assert reseeded["seed"] == seeded_run.config.seed == 7
+    expect = seeded_run.checkpoint_identity()
+    seeded = checkpoint.restore_latest(tmp_path / "z", template, expect=expect).state
+    assert not np.array_equal(seeded.key, source.state.key)
+    fresh = ~np.all(np.array(seeded.env_state.key) == np.array(source.state.env_state.key), -1)
+    assert fresh.all()
+    same = jax.tree.map(np.array_equal, seeded.params, source.state.params)
+    assert all(jax.tree.leaves(same))
 
     bad = [
         ([str(run_a), str(dst)], "exists"),
@@ -424,6 +435,7 @@ def test_a_forked_run_resumes_at_the_new_mu_from_the_same_policy(template, run_a
         ([str(run_a), str(tmp_path / "l"), "--curriculum-metric", "landed_flip"], "one of"),
         ([str(run_a), str(tmp_path / "n"), "--curriculum-metric", "success"], "needs a curr"),
         ([str(run_a), str(tmp_path / "o"), "--curriculum-window=-1"], "curriculum window must"),
+        ([str(run_a), str(tmp_path / "q"), "--seed=-1"], "seed must be in"),
     ]
     for argv, why in bad:
         err = io.StringIO()
@@ -435,7 +447,7 @@ def test_a_forked_run_resumes_at_the_new_mu_from_the_same_policy(template, run_a
             fork_run.main()
         assert e.value.code == 2 and why in err.getvalue(), (argv, err.getvalue())
         assert len(err.getvalue().strip().splitlines()) == 1
-    assert not any((tmp_path / n).exists() for n in "bcdefghijklno")
+    assert not any((tmp_path / n).exists() for n in "bcdefghijklnoq")
 
 
 def test_a_noise_curve_recovers_the_mode_as_the_noise_goes_to_zero(run_a, tmp_path):
