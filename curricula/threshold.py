@@ -125,6 +125,12 @@ def with_patient_retreat(
     return PatientCurriculumState(**plain, retreat=retreat)
 
 
+# A step that ends this close to 1 lands on it. float32 sums of a step fall short: fifty
+# steps of 0.02 reach 0.999997, where the wall backflip still pushed 1.3e-4 N and so
+# counted none of its unaided landings as successes (its success asks for no help at all).
+ON_TOP = 1e-4
+
+
 def advance(
     state: CurriculumState,
     return_sum: jax.Array,
@@ -148,7 +154,8 @@ def advance(
     mean_return = jnp.where(count > 0, pooled / jnp.maximum(count, 1.0), jnp.nan)
     decide = (episodes > 0) & (count >= min_episodes)
     passed = decide & (mean_return > state.threshold) & jnp.any(state.mu < 1.0)
-    mu = jnp.where(passed, jnp.minimum(1.0, state.mu + state.step), state.mu)
+    stepped = state.mu + state.step
+    mu = jnp.where(passed, jnp.where(stepped >= 1.0 - ON_TOP, 1.0, stepped), state.mu)
     retreat = patient_retreat(state)
     if retreat_below is not None:  # static: the paper's rule compiles without it
         failed = decide & (mean_return < retreat_below)

@@ -117,6 +117,17 @@ def test_full_schedule_takes_one_over_step_advances(advance):
     assert mus[0] == pytest.approx(STEP)
 
 
+@pytest.mark.parametrize("step", [0.02, 0.01, 0.03, 0.1])
+def test_the_last_step_lands_on_one_exactly(advance, step):
+    """Summed in float32, fifty steps of 0.02 come to 0.999997; mu = 1 is where a task's
+    help is gone, so the climb must end on 1.0 itself, after ceil(1 / step) advances."""
+    s = threshold.init(THRESHOLD, step)
+    for _ in range(200):
+        s = _call(advance, s, 10.0, 4)
+    assert float(s.mu) == 1.0
+    assert int(s.advances) == int(np.ceil(1 / f32(step) - 1e-3))
+
+
 def test_per_env_mu(advance):
     s = threshold.init(THRESHOLD, STEP)
     mu = jnp.array([0.0, 0.5, 0.97, 1.0], jnp.float32)
