@@ -283,8 +283,9 @@ def make(
     - `landing_weight`: `landing_upright`'s weight, per second on the feet after the
       turn. At 2 a landing paid 0.2-0.55 of a ~5.5 return, so landing and falling short
       earned about the same, and a CPU fork at 36 N of help drifted to 8 % landed on its
-      mode; at 6 the same fork held 45 % (wall_backflip_landing_weight_6: one seed, not
-      yet the default).
+      mode; at 6 the same fork held 45 %, and run on it reached mu = 1, where its best
+      checkpoint succeeds in 80 % of 256 episodes on its mode (38 % sampled)
+      (wall_backflip_landing_weight_6_to_mu_1: one lineage of forks, not yet the default).
     """
     if not 0.0 <= penalty_ramp <= 0.5:
         raise ValueError(f"penalty_ramp must be in [0, 0.5], got {penalty_ramp}")
