@@ -55,7 +55,7 @@ import jax
 import jax.numpy as jnp
 from skills import add_set_argument  # benchmarks/, this script's folder
 
-from mjx_skills import checkpoint, logs
+from mjx_skills import checkpoint, logs, ppo
 from mjx_skills.cli import parse_task_option
 from mjx_skills.config import override
 from mjx_skills.curricula import threshold
@@ -151,7 +151,7 @@ def fork(
     }
 
 
-def _reseeded(state, seed: int, step: int):
+def _reseeded(state: ppo.TrainState, seed: int, step: int) -> ppo.TrainState:
     """The state with fresh keys from `seed`: the training loop's (sampling, minibatches)
     and each env's (its resets' start states), so no stream of the source carries on."""
     train_key, env_key = jax.random.split(jax.random.fold_in(jax.random.PRNGKey(seed), step))
