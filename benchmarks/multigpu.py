@@ -28,6 +28,7 @@ from throughput import (  # benchmarks/ is this script's sys.path[0]
 
 from mjx_skills import logs
 from mjx_skills.config import PRESETS, override
+from mjx_skills.curricula import threshold
 from mjx_skills.train import train
 
 
@@ -77,7 +78,7 @@ def minutes_to_mu_1(task: str, n: int, minutes: float, envs_per_gpu: int, preset
         reached: list[float] = []
 
         def stop_at_mu_1(row: dict) -> None:
-            if row["mu"] >= 1.0 - 1e-6 and not reached:
+            if row["mu"] >= 1.0 - threshold.ON_TOP and not reached:
                 reached.append(row["wall_s"])
                 raise ReachedMu1
 

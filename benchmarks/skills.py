@@ -31,6 +31,7 @@ import jax
 from mjx_skills import logs
 from mjx_skills.cli import parse_task_option
 from mjx_skills.config import PRESETS, override
+from mjx_skills.curricula import threshold
 from mjx_skills.evaluate import evaluate_run
 from mjx_skills.train import train
 
@@ -59,7 +60,9 @@ def milestones(rows: list[dict]) -> dict[str, dict | None]:
         row = next((r for r in rows if reached(r["mu"])), None)
         return row and {"iteration": row["iteration"], "minutes": round(row["wall_s"] / 60.0, 2)}
 
-    return {"mu_first_step": first(lambda mu: mu > 0.0), "mu_1": first(lambda mu: mu >= 1.0 - 1e-6)}
+    # the rule's own tolerance: runs from before it landed on 1.0 stopped at 0.999997
+    at_one = first(lambda mu: mu >= 1.0 - threshold.ON_TOP)
+    return {"mu_first_step": first(lambda mu: mu > 0.0), "mu_1": at_one}
 
 
 def parse_task(spec: str) -> tuple[str, float | None]:

@@ -5,6 +5,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from bench_scripts import benchmark_script
 
 from mjx_skills.curricula import threshold
 
@@ -347,3 +348,17 @@ def test_a_patient_retreat_added_later_starts_afresh_where_the_state_is(advance)
     assert float(s.mu) == f32(plain.mu) - f32(STEP)
     with pytest.raises(ValueError, match="patience"):
         threshold.with_patient_retreat(plain, patience=0, depth=None)
+
+
+def test_the_skills_benchmark_counts_mu_1_with_the_rules_tolerance():
+    """benchmarks/skills.py's milestones: a run that stopped at 0.999997 (fifty float32
+    steps of 0.02, before the rule landed on 1.0) reached mu = 1; one at 0.98 did not."""
+    milestones = benchmark_script("skills").milestones
+    rows = [
+        {"mu": mu, "iteration": i, "wall_s": 60.0 * i}
+        for i, mu in enumerate([0.0, 0.02, 0.98, 0.999997, 1.0])
+    ]
+    got = milestones(rows)
+    assert got["mu_first_step"] == {"iteration": 1, "minutes": 1.0}
+    assert got["mu_1"] == {"iteration": 3, "minutes": 3.0}
+    assert milestones(rows[:3])["mu_1"] is None
