@@ -8,6 +8,11 @@ final checkpoint and the run's best one (see train.py) are evaluated.
     python benchmarks/skills.py backflip running_jump=11   # TASK=MINUTES: that task's budget
     python benchmarks/skills.py backflip --set ppo.learning_rate=1e-3   # any config field
     python benchmarks/skills.py running_jump --task-option contact_cost=0   # a task option
+    python benchmarks/skills.py wall_backflip --recipe benchmarks/recipes/wall_backflip.json
+
+A recipe (benchmarks/stages.py) gives the preset, settings and task options to start from
+and the stages at which they change as mu climbs; --preset, --set and --task-option given
+as well go over the recipe's starting ones.
 
 Each run stops at its time budget (the issue's targets: flips 5 min, running jump 15,
 double jump and wall backflip 30) or its step budget, with a checkpoint; the run dirs
@@ -27,10 +32,11 @@ import subprocess
 import sys
 
 import jax
+from stages import check, load_recipe, train_in_stages  # benchmarks/, this script's folder
 
 from mjx_skills import logs
 from mjx_skills.cli import parse_task_option
-from mjx_skills.config import PRESETS, override
+from mjx_skills.config import PRESETS, TrainConfig, override
 from mjx_skills.curricula import threshold
 from mjx_skills.evaluate import evaluate_run
 from mjx_skills.train import train
@@ -115,18 +121,30 @@ def progress_line(task: str, row: dict) -> str:
     )
 
 
-def run_one(spec: str, a: argparse.Namespace) -> dict:
+def task_config(spec: str, a: argparse.Namespace) -> tuple[TrainConfig, dict]:
+    """The config a task's run starts with, and the settings that made it: the preset,
+    the recipe's settings and options, then the command line's over them."""
     task, task_minutes = parse_task(spec)
-    minutes = task_minutes or a.minutes or MINUTES.get(task, 15.0)
+    recipe = a.recipe
+    preset = a.preset or (recipe and recipe.preset) or "gpu"
+    settings = (recipe.settings if recipe else {}) | dict(a.settings)
+    options = (recipe.task_options if recipe else {}) | dict(a.task_options)
     config = override(
-        PRESETS[a.preset],
+        PRESETS[preset],
         task=task,
         seed=a.seed,
         total_steps=a.steps,
-        max_minutes=minutes,
-        task_options=tuple(dict(a.task_options).items()),  # the last of a repeated name wins
-        **({"ppo.num_envs": a.num_envs} | dict(a.settings)),  # --set ppo.num_envs=N wins
+        max_minutes=task_minutes or a.minutes or MINUTES.get(task, 15.0),
+        task_options=tuple(options.items()),  # the last of a repeated name wins
+        **({"ppo.num_envs": a.num_envs} | settings),  # --set ppo.num_envs=N wins
     )
+    return config, settings
+
+
+def run_one(spec: str, a: argparse.Namespace) -> dict:
+    task, recipe = parse_task(spec)[0], a.recipe
+    config, settings = task_config(spec, a)
+    minutes = config.max_minutes
     run_dir = a.runs_dir / task
     if run_dir.exists():
         shutil.rmtree(run_dir)
@@ -135,7 +153,11 @@ def run_one(spec: str, a: argparse.Namespace) -> dict:
         if row["iteration"] % max(1, a.report_every) == 0:
             print(progress_line(task, row), flush=True)
 
-    train(config, run_dir, say=lambda line: print(f"[{task}] {line}", flush=True), reporter=report)
+    say = lambda line: print(f"[{task}] {line}", flush=True)  # noqa: E731
+    if recipe:
+        applied = train_in_stages(config, run_dir, recipe.stages, say=say, reporter=report)
+    else:
+        train(config, run_dir, say=say, reporter=report)
     rows = logs.read_metrics(run_dir)
     ev = evaluate_run(run_dir, mu=1.0, episodes=a.episodes, seed=a.seed)
     best = evaluate_run(run_dir, mu=1.0, episodes=a.episodes, seed=a.seed, best=True)
@@ -162,7 +184,9 @@ def run_one(spec: str, a: argparse.Namespace) -> dict:
     command = f"python benchmarks/skills.py {task} --minutes {minutes:g} --seed {a.seed}"
     if a.num_envs:
         command += f" --num-envs {a.num_envs}"
-    if a.preset != "gpu":
+    if a.recipe_file:
+        command += f" --recipe {a.recipe_file}"
+    if a.preset:
         command += f" --preset {a.preset}"
     command += "".join(f" --set {name}={value}" for name, value in a.settings)
     command += "".join(f" --task-option {k}={v:g}" for k, v in config.task_options)
@@ -191,11 +215,11 @@ def run_one(spec: str, a: argparse.Namespace) -> dict:
         "env_steps": rows[-1]["env_steps"],
         "seed": a.seed,
         "num_envs": config.ppo.num_envs,
-        "settings": dict(a.settings),
+        "settings": settings,
         "task_options": dict(config.task_options),
         "command": command,
         "commit": code_revision(),
-    }
+    } | ({"stages": applied} if recipe else {})
 
 
 def code_revision() -> str | None:
@@ -231,7 +255,13 @@ def main() -> None:
     p.add_argument("--steps", type=int, default=2_000_000_000, help="step budget per task")
     p.add_argument("--num-envs", type=int, dest="num_envs")
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--preset", default="gpu", choices=sorted(PRESETS))
+    p.add_argument("--preset", choices=sorted(PRESETS), help="default: the recipe's, else gpu")
+    p.add_argument(
+        "--recipe",
+        type=pathlib.Path,
+        dest="recipe_file",
+        help="train in stages (benchmarks/stages.py; e.g. benchmarks/recipes/wall_backflip.json)",
+    )
     add_set_argument(p, "a config field for every task, e.g. ppo.num_epochs=8 (repeatable)")
     p.add_argument(
         "--task-option",
@@ -247,6 +277,20 @@ def main() -> None:
     p.add_argument("--runs-dir", type=pathlib.Path, default=pathlib.Path("runs/skills"))
     p.add_argument("--out", type=pathlib.Path, default=RESULTS / "skills.json")
     a = p.parse_args()
+    try:
+        a.recipe = load_recipe(a.recipe_file) if a.recipe_file else None
+    except ValueError as e:
+        p.exit(2, f"skills.py: {e}\n")
+    for spec in a.tasks:  # every run's settings, and a recipe's at each stage, before any runs
+        task = parse_task(spec)[0]
+        if a.recipe and task != a.recipe.task:
+            p.exit(2, f"skills.py: recipe {a.recipe_file} is for {a.recipe.task}, not {task}\n")
+        try:
+            config = task_config(spec, a)[0]
+            config.validate()
+            check(config, a.recipe.stages if a.recipe else ())
+        except ValueError as e:
+            p.exit(2, f"skills.py: {task}: {e}\n")
     a.out.parent.mkdir(parents=True, exist_ok=True)
     entries = []
     for task in a.tasks:

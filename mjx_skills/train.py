@@ -378,11 +378,15 @@ def train(
     reporter: Callable[[dict], None] | None = None,
     say: Callable[[str], None] = print,
     stop_after: int | None = None,
+    until_mu: float | None = None,
 ) -> dict:
     """Train (or continue) a run in `run_dir`. Returns the last metrics row.
 
     `reporter` is called with each row (the CLI's progress display). `stop_after` ends
     the run after that many iterations of this call, with a checkpoint (for tests).
+    `until_mu` ends it, with a checkpoint, after the first iteration that leaves the
+    curriculum at or above that mu (the rule's tolerance, threshold.ON_TOP): where a
+    staged run (benchmarks/stages.py) changes its settings.
     """
     run_dir = pathlib.Path(run_dir)
     run = Run.build(config, devices)
@@ -423,7 +427,8 @@ def train(
                     time.perf_counter() - t_start >= 60.0 * config.max_minutes
                 )
                 enough = stop_after and it - start >= stop_after
-                last = it == total or stop or out_of_time or enough
+                reached = until_mu is not None and row["mu"] >= until_mu - threshold.ON_TOP
+                last = it == total or stop or out_of_time or enough or reached
                 score = None
                 if (config.eval_every and it % config.eval_every == 0) or last:
                     warming.result()  # compiled (and any error it raised, raised here)
@@ -450,6 +455,10 @@ def train(
                         f"time limit of {config.max_minutes:g} min: saved checkpoint at "
                         f"iteration {it} in {run_dir}"
                     )
+                    break
+                if reached:
+                    mu = row["mu"]
+                    say(f"reached mu {mu:.4g}: saved checkpoint at iteration {it} in {run_dir}")
                     break
                 if enough:
                     break

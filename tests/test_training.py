@@ -450,6 +450,93 @@ def test_a_forked_run_resumes_at_the_new_mu_from_the_same_policy(template, run_a
     assert not any((tmp_path / n).exists() for n in "bcdefghijklnoq")
 
 
+def test_a_staged_run_changes_its_settings_once_mu_reaches_each_stage(cfg, tmp_path):
+    """benchmarks/stages.py: at mu 0.5 the first stage applies after one iteration (train's
+    until_mu stops there with a checkpoint, the run is forked into itself), the second
+    (from 0.9) never comes; the metrics run on unbroken, and a resume applies nothing twice.
+    Only the threshold changes: data the compiled iteration reads, so nothing recompiles."""
+    stages = benchmark_script("stages")
+    steps = cfg.ppo.env_steps_per_iteration
+    config = override(cfg, mu_init=0.5, total_steps=3 * steps)
+    recipe = stages.parse_stages(
+        [
+            {"from_mu": 0.5, "curriculum_threshold": 50.0},
+            {"from_mu": 0.9, "curriculum_threshold": 60.0},
+        ]
+    )
+    run_dir = tmp_path / "staged"
+    applied = stages.train_in_stages(config, run_dir, recipe, say=quiet)
+    assert [(a["stage"], a["iteration"], a["mu"]) for a in applied] == [(0, 1, 0.5)]
+    assert json.loads((run_dir / stages.STAGES).read_text()) == applied
+    assert fork_config(run_dir).curriculum_threshold == 50.0
+    restored = checkpoint.restore_latest(run_dir, Run.build(fork_config(run_dir)).initial_state())
+    assert float(restored.state.curriculum.threshold) == 50.0 and restored.step == 3
+    assert [r["iteration"] for r in logs.read_metrics(run_dir)] == [1, 2, 3]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["staged"]  # no .next / .old left
+    more = override(config, total_steps=5 * steps)
+    assert stages.train_in_stages(more, run_dir, recipe, resume=True, say=quiet) == applied
+    assert [r["iteration"] for r in logs.read_metrics(run_dir)] == [1, 2, 3, 4, 5]
+    assert fork_config(run_dir).curriculum_threshold == 50.0
+
+
+def fork_config(run_dir: pathlib.Path):
+    return benchmark_script("fork_run").load_run_config(run_dir)
+
+
+@pytest.mark.parametrize(
+    "items, problem",
+    [
+        ([{"from_mu": 0.5}, {"from_mu": 0.4}], "from_mu must increase"),
+        ([{"from_mu": 0.0}], "from_mu must be in (0, 1]"),
+        ([{"from_mu": 0.3, "learning_rate": 1e-4}], "unknown key(s) learning_rate"),
+        ([{"from_mu": 0.3, "settings": {"seed": 1}}], "settings take ppo.* and env.*"),
+        ([{"curriculum_threshold": 1.0}], "must be an object with from_mu"),
+    ],
+)
+def test_a_recipe_with_a_bad_stage_is_refused_in_one_line(items, problem):
+    with pytest.raises(ValueError, match=re.escape(problem)):
+        benchmark_script("stages").parse_stages(items)
+
+
+def test_the_shipped_recipes_validate_at_every_stage():
+    """Each benchmarks/recipes/*.json: its task, preset and every stage's config are valid
+    (a typo in a stage would otherwise surface only when training reached it)."""
+    stages = benchmark_script("stages")
+    recipes = sorted((pathlib.Path(stages.__file__).parent / "recipes").glob("*.json"))
+    assert recipes
+    for path in recipes:
+        r = stages.load_recipe(path)
+        start = override(
+            PRESETS[r.preset or "gpu"],
+            task=r.task,
+            task_options=tuple(r.task_options.items()),
+            **r.settings,
+        )
+        stages.check(start, r.stages)
+        bad = dataclasses.replace(r.stages[-1], curriculum_metric="no_such_stat")
+        with pytest.raises(ValueError, match="curriculum metric must be one of"):
+            stages.check(start, (*r.stages[:-1], bad))
+
+
+@pytest.mark.parametrize(
+    "args, problem",
+    [
+        (["backflip"], "is for wall_backflip, not backflip"),
+        (["wall_backflip", "--set", "ppo.learning_rate=-1"], "learning_rate must be in (0, 1]"),
+    ],
+)
+def test_skills_py_refuses_a_recipe_for_another_task_or_a_bad_setting_before_training(
+    args, problem, tmp_path, capsys
+):
+    skills = benchmark_script("skills")
+    recipe = pathlib.Path(skills.__file__).parent / "recipes" / "wall_backflip.json"
+    argv = ["skills.py", *args, "--recipe", str(recipe), "--runs-dir", str(tmp_path)]
+    with mock.patch.object(sys, "argv", argv), pytest.raises(SystemExit) as exit:
+        skills.main()
+    assert exit.value.code == 2 and problem in capsys.readouterr().err
+    assert not any(tmp_path.iterdir())  # nothing trained
+
+
 def test_a_noise_curve_recovers_the_mode_as_the_noise_goes_to_zero(run_a, tmp_path):
     """benchmarks/noise_curve.py: every arm evaluates the same start states, so a cap or a
     scale of the std near zero gives the mode's episodes, while the run's own noise (a
