@@ -277,6 +277,9 @@ def main() -> None:
     p.add_argument("--runs-dir", type=pathlib.Path, default=pathlib.Path("runs/skills"))
     p.add_argument("--out", type=pathlib.Path, default=RESULTS / "skills.json")
     a = p.parse_args()
+    repo = pathlib.Path(__file__).resolve().parent.parent
+    if a.recipe_file and not a.recipe_file.exists() and (repo / a.recipe_file).exists():
+        a.recipe_file = repo / a.recipe_file  # gpu_skills.sh runs this from /tmp
     try:
         a.recipe = load_recipe(a.recipe_file) if a.recipe_file else None
     except ValueError as e:
