@@ -36,7 +36,6 @@ import time
 from collections.abc import Callable
 
 from mjx_skills.config import TrainConfig, override
-from mjx_skills.curricula import threshold
 from mjx_skills.train import load_run_config, train
 
 STAGES = "stages.json"  # in the run dir: the stages applied so far
@@ -189,8 +188,8 @@ def train_in_stages(
         until = stage.from_mu if stage else None
         row = train(current, run_dir, resume, reporter=reporter, say=say, until_mu=until)
         resume = True
-        if stage is None or not row or row["mu"] < stage.from_mu - threshold.ON_TOP:
-            break  # the last stage ran to the end, or time or steps ran out first
+        if stage is None or not row.get("reached_until_mu"):
+            break  # the last stage ran to the end; or a signal, time or steps stopped it
         started = fork_in_place(run_dir, stage)
         applied.append(
             {

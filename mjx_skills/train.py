@@ -386,7 +386,8 @@ def train(
     the run after that many iterations of this call, with a checkpoint (for tests).
     `until_mu` ends it, with a checkpoint, after the first iteration that leaves the
     curriculum at or above that mu (the rule's tolerance, threshold.ON_TOP): where a
-    staged run (benchmarks/stages.py) changes its settings.
+    staged run (benchmarks/stages.py) changes its settings; the row returned then says
+    `reached_until_mu` (a signal or the time limit in that iteration stops it instead).
     """
     run_dir = pathlib.Path(run_dir)
     run = Run.build(config, devices)
@@ -456,9 +457,10 @@ def train(
                         f"iteration {it} in {run_dir}"
                     )
                     break
-                if reached:
+                if reached:  # only when no signal or time limit stopped it first
                     mu = row["mu"]
                     say(f"reached mu {mu:.4g}: saved checkpoint at iteration {it} in {run_dir}")
+                    row["reached_until_mu"] = True  # after logging: for the caller alone
                     break
                 if enough:
                     break
