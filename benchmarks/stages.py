@@ -11,7 +11,7 @@ such a lineage down, so one command replays it:
     {"task": "wall_backflip", "preset": "flip",
      "settings": {"curriculum_threshold": 5.0, "ppo.max_action_std": 0.3},
      "task_options": {"termination_penalty": 10},
-     "stages": [{"from_mu": 0.22, "task_options": {"termination_penalty": 4}},
+     "stages": [{"from_mu": 0.16, "task_options": {"termination_penalty": 4}},
                 {"from_mu": 0.7, "curriculum_metric": "landed_flip",
                  "curriculum_threshold": 0.25}]}
 
