@@ -19,6 +19,7 @@ import functools
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 import optax
 from flax import struct
 from jax.sharding import Mesh
@@ -53,6 +54,7 @@ MAX_ACTION_STD = 100.0
 # mu is a float32 sum of curriculum steps, which falls short of the decimal it stands for
 # (11 steps of 0.02 make 0.21999997): a value "from mu M" holds within this of M.
 MU_TOLERANCE = 1e-5
+COMMAND_NORMALIZATIONS = ("running", "curriculum")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -102,6 +104,14 @@ class PPOConfig:
     reward_scaling: float = 1.0
     network: str = "small"  # "small" (128x128), "large" (256x256) or sizes like "512,256"
     normalize_observations: bool = True
+    # How the observed curriculum command (an env-driven task's obstacle, platform or wall)
+    # is scaled: "running", with the other features (its std then sits at the floor while mu
+    # holds, and the first step of mu arrives as several std: the wall's first 2.25 deg
+    # after 2650 iterations at 45 came as 3.9 and moved the wall backflip's mean action by
+    # as much as the action itself, 0.28 against 0.30; it stopped running at the wall
+    # within 10 iterations); "curriculum", by its range over mu (the mid-point and
+    # half-range between mu = 0 and 1), so each step of mu moves it by 2x the step.
+    command_normalization: str = "running"
 
     @property
     def hidden_layers(self) -> tuple[int, ...]:
@@ -159,6 +169,11 @@ class PPOConfig:
             )
         if self.max_action_std_from_mu > 0.0 and cap is None:
             raise ValueError("max_action_std_from_mu needs a cap (max_action_std)")
+        if self.command_normalization not in COMMAND_NORMALIZATIONS:
+            raise ValueError(
+                f"command_normalization must be one of {', '.join(COMMAND_NORMALIZATIONS)}, "
+                f"got {self.command_normalization!r}"
+            )
         self.hidden_layers  # noqa: B018  (raises on a bad network spec)
 
 
@@ -276,8 +291,12 @@ def init_train_state(
     return TrainState(
         params=params,
         opt_state=optimizer.init(params),
-        normalizer=running_statistics.init_state(
-            jax.ShapeDtypeStruct((env.observation_size,), jnp.float32)
+        normalizer=with_command_scale(
+            running_statistics.init_state(
+                jax.ShapeDtypeStruct((env.observation_size,), jnp.float32)
+            ),
+            env,
+            cfg,
         ),
         env_state=env_state,
         curriculum=curriculum,
@@ -372,6 +391,34 @@ def update_normalizer(
     """Add a rollout's observations to the running statistics, reduced across devices."""
     return running_statistics.update(
         normalizer, observations, std_min_value=OBS_STD_MIN, pmap_axis_name=AXIS
+    )
+
+
+def command_scale(env: Env) -> tuple[np.ndarray, np.ndarray]:
+    """The observed command's mid-point and half-range between mu = 0 and mu = 1 (a
+    feature the curriculum does not move keeps a scale of 1). Constants, also in a trace."""
+
+    def command_at(mu: float) -> np.ndarray:
+        with jax.ensure_compile_time_eval():
+            command = env.task.command(env.task.params(jnp.float32(mu)))
+            return np.asarray(command, np.float32).reshape(-1)
+
+    low, high = command_at(0.0), command_at(1.0)
+    half = np.abs(high - low) / 2.0
+    return (low + high) / 2.0, np.where(half > 1e-6, half, 1.0).astype(np.float32)
+
+
+def with_command_scale(
+    normalizer: running_statistics.RunningStatisticsState, env: Env, cfg: PPOConfig
+) -> running_statistics.RunningStatisticsState:
+    """The statistics with the command's features (the observation's last) scaled by
+    the curriculum's range, under command_normalization "curriculum"; else as they are."""
+    if cfg.command_normalization != "curriculum" or not env.command_size:
+        return normalizer
+    center, scale = command_scale(env)
+    k = env.command_size
+    return normalizer.replace(
+        mean=normalizer.mean.at[-k:].set(center), std=normalizer.std.at[-k:].set(scale)
     )
 
 
@@ -484,7 +531,9 @@ def make_iteration(
         # 2. Observation statistics, reduced across devices.
         normalizer = ts.normalizer
         if cfg.normalize_observations:
-            normalizer = update_normalizer(normalizer, data.observation)
+            normalizer = with_command_scale(
+                update_normalizer(normalizer, data.observation), env, cfg
+            )
 
         # 3. Curriculum: the threshold rule on a window of finished episodes, all devices.
         counted = counted_episodes(outs, mu)

@@ -362,3 +362,40 @@ def test_the_skills_benchmark_counts_mu_1_with_the_rules_tolerance():
     assert got["mu_first_step"] == {"iteration": 1, "minutes": 1.0}
     assert got["mu_1"] == {"iteration": 3, "minutes": 3.0}
     assert milestones(rows[:3])["mu_1"] is None
+
+
+@pytest.mark.parametrize("mode", ["running", "curriculum"])
+def test_a_wall_step_after_a_long_hold_reaches_the_policy_as_a_step_of_its_range(mode):
+    """ppo.command_normalization: held at 45 deg for many rollouts, the wall angle's
+    running std sits at the normaliser's floor and the first 2.25-deg step (mu 0.20 ->
+    0.22) arrives as ~3.9 std; scaled by the curriculum's range (45 -> 90 deg, mid 67.5)
+    it arrives as 0.1, and the other features keep their running statistics."""
+    from mjx_skills import ppo
+    from mjx_skills.brax_parts import running_statistics
+    from mjx_skills.env import Env, EnvConfig
+    from mjx_skills.tasks import get_task
+
+    task = get_task("wall_backflip", {})
+    env = Env(task, EnvConfig().for_task(task))
+    cfg = ppo.PPOConfig(command_normalization=mode)
+    size = env.observation_size
+    stats = ppo.with_command_scale(
+        running_statistics.init_state(jax.ShapeDtypeStruct((size,), jnp.float32)), env, cfg
+    )
+    held = np.random.default_rng(0).normal(size=(64, size)).astype(np.float32)
+    held[:, -2:] = [np.deg2rad(45.0), 1.0]  # the wall and its full help, as at mu <= 0.2
+    for _ in range(20):
+        stats = ppo.with_command_scale(
+            running_statistics.update(stats, jnp.asarray(held), std_min_value=ppo.OBS_STD_MIN),
+            env,
+            cfg,
+        )
+    stepped = held[:1].copy()
+    stepped[0, -2] = np.deg2rad(47.25)
+    seen = np.asarray(running_statistics.normalize(jnp.asarray(stepped), stats))
+    before = np.asarray(running_statistics.normalize(jnp.asarray(held[:1]), stats))
+    shift = float(seen[0, -2] - before[0, -2])
+    assert shift == pytest.approx(3.93 if mode == "running" else 0.1, rel=0.02)
+    assert float(stats.std[0]) == pytest.approx(float(held[:, 0].std()), rel=0.05)
+    with pytest.raises(ValueError, match="command_normalization must be one of"):
+        ppo.PPOConfig(command_normalization="none").validate()
