@@ -110,7 +110,8 @@ class PPOConfig:
     # after 2650 iterations at 45 came as 3.9 and moved the wall backflip's mean action by
     # as much as the action itself, 0.28 against 0.30; it stopped running at the wall
     # within 10 iterations); "curriculum", by its range over mu (the mid-point and
-    # half-range between mu = 0 and 1), so each step of mu moves it by 2x the step.
+    # half-range between mu = 0 and 1), so a step of mu moves it by a small share of that
+    # range (the wall's 2.25 deg: 0.1).
     command_normalization: str = "running"
 
     @property
