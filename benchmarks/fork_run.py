@@ -45,7 +45,6 @@ that differ only in the seed tell a setting's effect from one stream's luck.
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import json
 import pathlib
 import shutil
@@ -53,11 +52,10 @@ import sys
 
 import jax
 import jax.numpy as jnp
-from skills import add_set_argument  # benchmarks/, this script's folder
 
 from mjx_skills import checkpoint, logs, ppo
 from mjx_skills.cli import parse_task_option
-from mjx_skills.config import override
+from mjx_skills.config import TrainConfig, override
 from mjx_skills.curricula import threshold
 from mjx_skills.train import Run, RunDirError, load_run_config
 
@@ -93,27 +91,21 @@ def fork(
     if mu is not None:
         curriculum = state.curriculum.replace(mu=jnp.full_like(state.curriculum.mu, mu))
         state = state.replace(curriculum=curriculum)
-    new_options = tuple(sorted((dict(config.task_options) | options).items()))
-    changes = {"task_options": new_options}
-    if retreat is not None:
-        changes["curriculum_retreat"] = retreat
-    new_retreat = patience is not None or depth is not None  # a patient one, started afresh
-    if new_retreat:
-        keep = lambda new, old: old if new is None else new  # noqa: E731
-        changes["curriculum_retreat_patience"] = keep(patience, config.curriculum_retreat_patience)
-        changes["curriculum_retreat_depth"] = keep(depth, config.curriculum_retreat_depth)
-    if metric is not None:
-        changes["curriculum_metric"] = metric
-    if r_bar is not None:
-        changes["curriculum_threshold"] = r_bar
-    if window is not None:
-        changes["curriculum_window"] = window
-    if seed is not None:
-        changes["seed"] = seed
     settings = settings or {}
-    if not all(name.startswith(("ppo.", "env.")) for name in settings):
-        raise ValueError(f"--set takes ppo.* and env.* fields, got {', '.join(settings)}")
-    new_config = override(dataclasses.replace(config, **changes), **settings)
+    new_config = forked_config(
+        config,
+        options,
+        settings,
+        curriculum_retreat=retreat,
+        curriculum_retreat_patience=patience,  # None keeps the source's
+        curriculum_retreat_depth=depth,
+        curriculum_metric=metric,
+        curriculum_threshold=r_bar,
+        curriculum_window=window,
+        seed=seed,
+    )
+    new_options = new_config.task_options
+    new_retreat = patience is not None or depth is not None  # a patient one, started afresh
     new_run = Run.build(new_config)  # validates the changes
     if seed is not None:
         state = _reseeded(state, seed, restored.step)
@@ -151,6 +143,16 @@ def fork(
     }
 
 
+def forked_config(config: TrainConfig, options: dict, settings: dict, **fields) -> TrainConfig:
+    """`config` as a fork changes it: the task options merged over the source's, the
+    top-level `fields` given (None keeps the source's), then the ppo.* / env.* settings.
+    The one place this lives: benchmarks/stages.py checks a recipe's stages with it."""
+    if not all(name.startswith(("ppo.", "env.")) for name in settings):
+        raise ValueError(f"--set takes ppo.* and env.* fields, got {', '.join(settings)}")
+    new_options = tuple(sorted((dict(config.task_options) | options).items()))
+    return override(config, task_options=new_options, **fields, **settings)
+
+
 def _reseeded(state: ppo.TrainState, seed: int, step: int) -> ppo.TrainState:
     """The state with fresh keys from `seed`: the training loop's (sampling, minibatches)
     and each env's (its resets' start states), so no stream of the source carries on."""
@@ -169,6 +171,8 @@ def _judging(curriculum, old, new):
 
 
 def main() -> None:
+    from skills import add_set_argument  # here: skills.py imports stages.py, which imports this
+
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("src", type=pathlib.Path, help="run dir with a checkpoint")
     parser.add_argument("dst", type=pathlib.Path, help="new run dir (must not exist)")

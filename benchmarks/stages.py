@@ -35,7 +35,9 @@ import shutil
 import time
 from collections.abc import Callable
 
-from mjx_skills.config import TrainConfig, override
+from fork_run import fork, forked_config  # benchmarks/, this script's folder
+
+from mjx_skills.config import TrainConfig
 from mjx_skills.train import load_run_config, train
 
 STAGES = "stages.json"  # in the run dir: the stages applied so far
@@ -54,15 +56,15 @@ class Stage:
     curriculum_window: float | None = None
 
     def apply(self, config: TrainConfig) -> TrainConfig:
-        """`config` as fork_run.fork changes it for this stage (to check a recipe early)."""
-        options = tuple(sorted((dict(config.task_options) | self.task_options).items()))
-        changes = {
-            "task_options": options,
-            "curriculum_metric": self.curriculum_metric,
-            "curriculum_threshold": self.curriculum_threshold,
-            "curriculum_window": self.curriculum_window,
-        }
-        return override(config, **changes, **self.settings)
+        """`config` as fork_in_place changes it for this stage (to check a recipe early)."""
+        return forked_config(
+            config,
+            self.task_options,
+            self.settings,
+            curriculum_metric=self.curriculum_metric,
+            curriculum_threshold=self.curriculum_threshold,
+            curriculum_window=self.curriculum_window,
+        )
 
 
 @dataclasses.dataclass(frozen=True)
@@ -133,8 +135,6 @@ def applied_stages(run_dir: pathlib.Path) -> list[dict]:
 def fork_in_place(run_dir: pathlib.Path, stage: Stage) -> dict:
     """Fork `run_dir` into itself with the stage's changes; the old dir goes only once the
     new one is whole, so a failure leaves the run as it was."""
-    from fork_run import fork  # here: fork_run imports skills.py, which imports this module
-
     new = run_dir.with_name(run_dir.name + ".next")
     old = run_dir.with_name(run_dir.name + ".old")
     shutil.rmtree(new, ignore_errors=True)
