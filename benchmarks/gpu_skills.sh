@@ -30,8 +30,9 @@
 # tree stays under a call's 64 MiB) and carry one per call in
 # .wp/ to the same warm machine (`bash benchmarks/gpu_skills.sh --carry` keeps each); other
 # wheels in .wp/ (mujoco-warp, playground) are kept the same way and installed with it.
-# Needs the wheels in .wheels/ (bash ../shared/bench/gpu_wheels.sh .wheels) and runs from
-# the repo root. The tree (~22 MB) and .wheels/ (~37 MB) come to ~60 of a call's 64 MiB
+# Needs the wheels in .wheels/ (bash ../shared/bench/gpu_wheels.sh .wheels, then rm
+# .wheels/pyopengl-* .wheels/glfw-*: only rendering uses them, here it is 3.3 MB of the carry) and
+# runs from the repo root. The tree (~29 MB) and .wheels/ (~35 MB) come to ~64 of a call's 64 MiB
 # (67.1 MB): keep new committed results small (quantised PNGs, metrics rounded to 5
 # significant digits, as those committed are). The copy there has only the last landed
 # .git under this session's tree: write `git rev-parse --short HEAD > REVISION` here first

@@ -48,10 +48,13 @@ FEET_ON_PLATFORM = slice(len(ROBOT_GEOMS) + 1, len(ROBOT_GEOMS) + 5)
 WEIGHTS = {"forward_velocity": 1.0, "joint_torque_l2": -1e-4}
 # R_bar: running the 4 s near the 2.5 m/s cap earns ~10; a robot stopped by the step
 # (before it, after ~0.5 s of run-up) earns ~1, one stopped by the platform ~2.5. 6.0 asks
-# for both jumps in most episodes before the boxes grow; a step of 0.02 raises them by
-# 4 mm and 8 mm, a small change to a jump that already clears the last heights.
+# for both jumps in most episodes before the boxes grow; a step of 0.04 raises them by
+# 8 mm and 16 mm, a small change to a jump that already clears the last heights. The GPU's
+# 8192 envs run in step, so the rule decides once per ~40-iteration episode cycle: at 0.02
+# mu reached 0.24 in 13 min with 50-90 % of each cycle on the platform; at 0.04 it reached
+# 1 at iteration 1088 and best/ succeeds in 93.6 % at mu = 1 (H100, shared; skills.json).
 THRESHOLD = 6.0
-STEP = 0.02
+STEP = 0.04
 # Joint-target reach, rad per unit of action (the default is 0.5). CPU, 128 envs, lr 1e-3,
 # seed 0: mu 0.46 at 30 min with 0.8 against 0.18 with 0.5 (mu 0.74 at 70 min); seed 1
 # stood still in both for 21 min (benchmarks/results/action_scale_cpu.json).
