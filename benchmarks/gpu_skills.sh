@@ -20,8 +20,8 @@
 #   bash benchmarks/gpu_skills.sh --wait SECONDS    # follow the logs; collect once all done
 # Several detached jobs share the GPU when each has a name (SKILLS_JOB, default `skills`):
 #   SKILLS_JOB=lr1e-3 bash benchmarks/gpu_skills.sh --start backflip --set ppo.learning_rate=1e-3
-# A staged recipe (benchmarks/stages.py), its path from the repo root:
-#   SKILLS_JOB=wb bash benchmarks/gpu_skills.sh --start wall_backflip=25 --recipe benchmarks/recipes/wall_backflip.json
+# A staged recipe (mjx_skills/stages.py) by name, or a file by its path from the repo root:
+#   SKILLS_JOB=wb bash benchmarks/gpu_skills.sh --start wall_backflip=25 --recipe wall_backflip
 # Each job's log, runs and results live under /tmp/jobs/NAME/ and come back as $OUT/NAME.tgz.
 # GPU memory then grows on demand (no preallocation) so the jobs fit side by side; their
 # times are each other's contention, an upper bound on a run alone.

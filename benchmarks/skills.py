@@ -8,9 +8,9 @@ final checkpoint and the run's best one (see train.py) are evaluated.
     python benchmarks/skills.py backflip running_jump=11   # TASK=MINUTES: that task's budget
     python benchmarks/skills.py backflip --set ppo.learning_rate=1e-3   # any config field
     python benchmarks/skills.py running_jump --task-option contact_cost=0   # a task option
-    python benchmarks/skills.py wall_backflip --recipe benchmarks/recipes/wall_backflip.json
+    python benchmarks/skills.py wall_backflip --recipe wall_backflip
 
-A recipe (benchmarks/stages.py) gives the preset, settings and task options to start from
+A recipe (mjx_skills/stages.py) gives the preset, settings and task options to start from
 and the stages at which they change as mu climbs; --preset, --set and --task-option given
 as well go over the recipe's starting ones.
 
@@ -32,13 +32,13 @@ import subprocess
 import sys
 
 import jax
-from stages import check, load_recipe, train_in_stages  # benchmarks/, this script's folder
 
 from mjx_skills import logs
 from mjx_skills.cli import parse_task_option
 from mjx_skills.config import PRESETS, TrainConfig, override
 from mjx_skills.curricula import threshold
 from mjx_skills.evaluate import evaluate_run
+from mjx_skills.stages import check, load_recipe, train_in_stages
 from mjx_skills.train import train
 
 MINUTES = {
@@ -258,9 +258,8 @@ def main() -> None:
     p.add_argument("--preset", choices=sorted(PRESETS), help="default: the recipe's, else gpu")
     p.add_argument(
         "--recipe",
-        type=pathlib.Path,
         dest="recipe_file",
-        help="train in stages (benchmarks/stages.py; e.g. benchmarks/recipes/wall_backflip.json)",
+        help="train in stages: a shipped recipe's name (curricula/recipes/) or a file",
     )
     add_set_argument(p, "a config field for every task, e.g. ppo.num_epochs=8 (repeatable)")
     p.add_argument(
@@ -278,8 +277,12 @@ def main() -> None:
     p.add_argument("--out", type=pathlib.Path, default=RESULTS / "skills.json")
     a = p.parse_args()
     repo = pathlib.Path(__file__).resolve().parent.parent
-    if a.recipe_file and not a.recipe_file.exists() and (repo / a.recipe_file).exists():
-        a.recipe_file = repo / a.recipe_file  # gpu_skills.sh runs this from /tmp
+    if (
+        a.recipe_file
+        and not pathlib.Path(a.recipe_file).exists()
+        and (repo / a.recipe_file).exists()
+    ):
+        a.recipe_file = repo / a.recipe_file  # a file from the repo root: this runs from /tmp
     try:
         a.recipe = load_recipe(a.recipe_file) if a.recipe_file else None
     except ValueError as e:

@@ -1,7 +1,7 @@
 """`mjx-skills`: the command line.
 
     mjx-skills train TASK [--preset cpu|gpu|flip|tiny] [--num-envs N] [--steps N]
-                    [--task-option NAME=VALUE] ...
+                    [--task-option NAME=VALUE] [--recipe NAME|FILE] ...
     mjx-skills train --resume RUN_DIR [--steps N]
     mjx-skills eval RUN_DIR [--mu 1.0] [--episodes 1000] [--best] [--stochastic]
     mjx-skills tasks [--json]
@@ -212,6 +212,11 @@ def build_parser() -> argparse.ArgumentParser:
         dest="max_minutes",
         help="stop after this many minutes, with a checkpoint",
     )
+    t.add_argument(
+        "--recipe",
+        metavar="NAME|FILE",
+        help="train in stages whose settings change as mu climbs (curricula/recipes/)",
+    )
     t.add_argument("--quiet", action="store_true", help="no progress display")
 
     e = sub.add_parser("eval", help="evaluate a run's policy over many episodes")
@@ -356,6 +361,8 @@ def _train_config(args):
         "max_minutes": args.max_minutes,
     }
     if args.resume is not None:
+        if args.recipe:
+            raise UsageError("--resume continues a staged run with its own stages; drop --recipe")
         config = load_run_config(args.resume)
         if args.task and args.task != config.task:
             raise UsageError(f"{args.resume} is a {config.task!r} run, not {args.task!r}")
@@ -369,17 +376,48 @@ def _train_config(args):
         return override(config, **changed)
     if not args.task:
         raise UsageError("train needs a TASK (see `mjx-skills tasks`) or --resume RUN_DIR")
-    options = tuple(dict(args.task_options or ()).items())  # the last of a repeated name wins
-    get_task(args.task, dict(options))  # unknown task or option, bad value -> ValueError
-    preset = args.preset or ("cpu" if jax.default_backend() == "cpu" else "gpu")
-    return override(PRESETS[preset], task=args.task, task_options=options, **overrides)
+    recipe = _recipe(args)
+    preset = args.preset or (recipe and recipe.preset)
+    preset = preset or ("cpu" if jax.default_backend() == "cpu" else "gpu")
+    options = (recipe.task_options if recipe else {}) | dict(args.task_options or ())
+    get_task(args.task, options)  # unknown task or option, bad value -> ValueError
+    given = {k: v for k, v in overrides.items() if v is not None}  # over the recipe's
+    settings = (recipe.settings if recipe else {}) | given
+    return override(
+        PRESETS[preset], task=args.task, task_options=tuple(options.items()), **settings
+    )
+
+
+def _recipe(args):
+    """The recipe `--recipe` names (None without one), for the task given."""
+    if not args.recipe:
+        return None
+    from mjx_skills.stages import load_recipe
+
+    recipe = load_recipe(args.recipe)
+    if recipe.task != args.task:
+        raise UsageError(f"recipe {args.recipe} is for {recipe.task}, not {args.task}")
+    return recipe
+
+
+def _stages(args):
+    """The stages this run trains in: the recipe's, or on --resume the run's own (None:
+    an unstaged run)."""
+    from mjx_skills.stages import planned_stages
+
+    if args.resume is not None:
+        return planned_stages(args.resume)
+    recipe = _recipe(args)
+    return recipe.stages if recipe else None
 
 
 def cmd_train(args) -> int:
     import jax
 
+    from mjx_skills import logs
     from mjx_skills.env import warp_installed
     from mjx_skills.progress import Progress
+    from mjx_skills.stages import check, train_in_stages
     from mjx_skills.train import train
 
     devices = jax.local_devices()
@@ -390,7 +428,10 @@ def cmd_train(args) -> int:
     try:
         config = _train_config(args)
         config.validate(len(devices))
-    except ValueError as e:  # config values out of range, unknown task or network
+        stages = _stages(args)
+        if stages:
+            check(config, stages)  # every stage's config, before any training
+    except ValueError as e:  # config values out of range, unknown task or network, recipe
         raise UsageError(str(e)) from None
     if config.env.impl == "warp" and not warp_installed():
         raise UsageError("--impl warp needs MuJoCo Warp: pip install 'mjx-skills[warp]'")
@@ -405,14 +446,12 @@ def cmd_train(args) -> int:
         flush=True,
     )
     with Progress(enabled=not args.quiet) as progress:
-        row = train(
-            config,
-            run_dir,
-            resume=args.resume is not None,
-            devices=devices,
-            reporter=progress.update,
-            say=progress.say,
-        )
+        common = dict(resume=args.resume is not None, reporter=progress.update, say=progress.say)
+        if stages:
+            train_in_stages(config, run_dir, stages, devices=devices, **common)
+            row = (logs.read_metrics(run_dir) or [None])[-1]
+        else:
+            row = train(config, run_dir, devices=devices, **common)
     if not row:
         print(f"{run_dir} has already reached {config.total_steps:,} steps; pass --steps to extend")
         return 0

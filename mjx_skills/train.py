@@ -386,7 +386,7 @@ def train(
     the run after that many iterations of this call, with a checkpoint (for tests).
     `until_mu` ends it, with a checkpoint, after the first iteration that leaves the
     curriculum at or above that mu (the rule's tolerance, threshold.ON_TOP): where a
-    staged run (benchmarks/stages.py) changes its settings; the row returned then says
+    staged run (mjx_skills/stages.py) changes its settings; the row returned then says
     `reached_until_mu` (a signal or the time limit in that iteration stops it instead).
     """
     run_dir = pathlib.Path(run_dir)

@@ -125,6 +125,13 @@ def tiny_run_dir(path, **fields):
         (["running_jump", "--task-option", "obstacle_height=2"], "obstacle_height must be in"),
         (["running_jump", "--task-option", "obstacle_height"], "NAME=VALUE"),
         (["locomotion", "--task-option", "obstacle_height=0.3"], "no option"),
+        (["backflip", "--recipe", "wall_backflip"], "is for wall_backflip, not backflip"),
+        (["wall_backflip", "--recipe", "no_such"], "no recipe 'no_such': give a file or one of"),
+        (["wall_backflip", "--recipe", "absent.json"], "cannot read recipe absent.json"),
+        (
+            ["wall_backflip", "--recipe", "wall_backflip", "--learning-rate", "2"],
+            "learning_rate must be in (0, 1]",
+        ),
     ],
 )
 def test_bad_train_arguments(capsys, in_tmp, args, words):
@@ -300,6 +307,57 @@ def test_flip_preset_reaches_the_config():
         1e-3,
     )
     assert config.curriculum_step == 0.3 and config.seed == 2 and config.task == "backflip"
+
+
+def test_a_recipe_reaches_the_config_under_the_flags_given():
+    """`--recipe wall_backflip`: its preset, settings and task options, then the command
+    line's over them; a resumed run keeps its own stages."""
+    config = train_config("wall_backflip", "--recipe", "wall_backflip")
+    assert (config.ppo.num_envs, config.curriculum_threshold) == (128, 5.0)  # flip preset
+    assert (config.ppo.max_action_std, config.ppo.command_normalization) == (0.3, "curriculum")
+    assert dict(config.task_options)["termination_penalty"] == 10.0
+    flags = ["--recipe", "wall_backflip", "--max-action-std", "0.25", "--preset", "cpu"]
+    flags += ["--task-option", "termination_penalty=3"]
+    mine = train_config("wall_backflip", *flags)
+    assert (mine.ppo.num_envs, mine.ppo.max_action_std) == (PRESETS["cpu"].ppo.num_envs, 0.25)
+    assert dict(mine.task_options)["termination_penalty"] == 3.0
+
+
+def test_resume_keeps_its_own_stages(capsys, in_tmp):
+    run_dir = tiny_run_dir(in_tmp / "run")
+    line = usage_error(capsys, ["train", "--resume", str(run_dir), "--recipe", "wall_backflip"])
+    assert "continues a staged run with its own stages" in line
+
+
+def test_a_recipe_trains_in_its_stages_and_a_resume_in_the_runs_own(capsys, in_tmp, monkeypatch):
+    """`train --recipe FILE` hands the recipe's config and stages to train_in_stages (which
+    test_training runs for real); `--resume` of that run finds its stages in recipe.json."""
+    from mjx_skills import stages
+
+    calls = []
+
+    def fake_train_in_stages(config, run_dir, planned, resume=False, **_):
+        calls.append((config, planned, resume))
+        run_dir.mkdir(exist_ok=True)
+        (run_dir / "config.json").write_text(json.dumps(config.to_dict()))
+        row = {"env_steps": 1, "mu": 0.5, "curriculum_value": 1.5, "iteration": 1}
+        (run_dir / "metrics.jsonl").write_text(json.dumps(row) + "\n")
+        (run_dir / stages.PLAN).write_text(json.dumps({"stages": [{"from_mu": 0.6}]}))
+        return []
+
+    monkeypatch.setattr(stages, "train_in_stages", fake_train_in_stages)
+    recipe = {"task": "locomotion", "preset": "tiny", "settings": {"seed": 3}}
+    recipe["stages"] = [{"from_mu": 0.6, "curriculum_threshold": 50.0}]
+    (in_tmp / "r.json").write_text(json.dumps(recipe))
+    run_dir = in_tmp / "run"
+    argv = ["train", "locomotion", "--recipe", "r.json", "--run-dir", str(run_dir), "--quiet"]
+    assert main(argv) == 0
+    config, planned, resume = calls[-1]
+    assert (config.ppo.num_envs, config.seed, resume) == (PRESETS["tiny"].ppo.num_envs, 3, False)
+    assert planned == stages.parse_stages(recipe["stages"])
+    assert main(["train", "--resume", str(run_dir), "--quiet"]) == 0
+    assert calls[-1][1:] == (stages.parse_stages([{"from_mu": 0.6}]), True)
+    assert "done: 1 env steps, mu 0.50" in capsys.readouterr().out
 
 
 def test_preset_names_match_the_presets():

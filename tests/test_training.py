@@ -33,13 +33,21 @@ import numpy as np
 import pytest
 from bench_scripts import benchmark_script
 
-from mjx_skills import checkpoint, logs, ppo
+from mjx_skills import checkpoint, logs, ppo, stages
 from mjx_skills.brax_parts import networks as ppo_networks
 from mjx_skills.checkpoint import CheckpointError
 from mjx_skills.config import PRESETS, override
 from mjx_skills.evaluate import load_run
 from mjx_skills.tasks import get_task
-from mjx_skills.train import Run, best_score, curriculum_row, target_score, train
+from mjx_skills.train import (
+    Run,
+    RunDirError,
+    best_score,
+    curriculum_row,
+    load_run_config,
+    target_score,
+    train,
+)
 
 # Damaged checkpoints make orbax's background callbacks raise "Event loop is closed"
 # (test_damaged_checkpoint_restores_quietly); pytest would report each as a warning.
@@ -358,7 +366,7 @@ def test_a_forked_run_resumes_at_the_new_mu_from_the_same_policy(template, run_a
     dst = tmp_path / "fork"
     out = fork_run.fork(run_a, dst, 0.5, {})
     assert (out["iteration"], out["mu_after"]) == (ITERATIONS, 0.5)
-    forked_run = Run.build(fork_run.load_run_config(dst))
+    forked_run = Run.build(load_run_config(dst))
     forked = checkpoint.restore_latest(dst, template, expect=forked_run.checkpoint_identity())
     source = checkpoint.restore_latest(run_a, template)
     assert float(forked.state.curriculum.mu) == 0.5
@@ -369,13 +377,13 @@ def test_a_forked_run_resumes_at_the_new_mu_from_the_same_policy(template, run_a
     assert checkpoint.steps(dst) == [ITERATIONS] and checkpoint.steps(run_a) == [2, 4, 6]
     retreating = fork_run.fork(run_a, tmp_path / "r", None, {}, retreat=-1.0)
     assert (retreating["curriculum_retreat"], retreating["mu_after"]) == (-1.0, out["mu_before"])
-    retreat_run = Run.build(fork_run.load_run_config(tmp_path / "r"))
+    retreat_run = Run.build(load_run_config(tmp_path / "r"))
     assert retreat_run.config.curriculum_retreat == -1.0
     checkpoint.restore_latest(tmp_path / "r", template, expect=retreat_run.checkpoint_identity())
     patient = fork_run.fork(run_a, tmp_path / "p", 0.5, {}, retreat=-1.0, patience=3)
     retreat_flags = patient["curriculum_retreat_patience"], patient["curriculum_retreat_depth"]
     assert retreat_flags == (3, None)
-    patient_run = Run.build(fork_run.load_run_config(tmp_path / "p"))
+    patient_run = Run.build(load_run_config(tmp_path / "p"))
     resumed = checkpoint.restore_latest(
         tmp_path / "p", patient_run.initial_state(), expect=patient_run.checkpoint_identity()
     )
@@ -385,20 +393,20 @@ def test_a_forked_run_resumes_at_the_new_mu_from_the_same_policy(template, run_a
     # --set: a PPO setting that keeps the state's shapes, written into the fork's config
     capped = fork_run.fork(run_a, tmp_path / "s", None, {}, settings={"ppo.max_action_std": 0.3})
     assert capped["settings"] == {"ppo.max_action_std": 0.3}
-    capped_run = Run.build(fork_run.load_run_config(tmp_path / "s"))
+    capped_run = Run.build(load_run_config(tmp_path / "s"))
     assert capped_run.config.ppo.max_action_std == 0.3
     checkpoint.restore_latest(tmp_path / "s", template, expect=capped_run.checkpoint_identity())
     # a curriculum metric: config and saved state judge it, from an empty window
     judged = fork_run.fork(run_a, tmp_path / "m", None, {}, metric="success", r_bar=0.5)
     assert (judged["curriculum_metric"], judged["curriculum_threshold"]) == ("success", 0.5)
-    judged_run = Run.build(fork_run.load_run_config(tmp_path / "m"))
+    judged_run = Run.build(load_run_config(tmp_path / "m"))
     expect = judged_run.checkpoint_identity()
     c = checkpoint.restore_latest(tmp_path / "m", template, expect=expect).state.curriculum
     assert (float(c.threshold), float(c.last_episodes)) == (0.5, 0.0)
     assert np.isnan(float(c.last_mean_return)) and float(c.mu) == out["mu_before"]
     # a wider window: each decision pools more episodes, from those pooled so far on
     wide = fork_run.fork(run_a, tmp_path / "w", None, {}, window=4.0)
-    wide_run = Run.build(fork_run.load_run_config(tmp_path / "w"))
+    wide_run = Run.build(load_run_config(tmp_path / "w"))
     assert wide["curriculum_min_episodes"] == 4.0 * wide_run.config.ppo.num_envs
     assert wide_run.config.curriculum_window == 4.0
     expect = wide_run.checkpoint_identity()
@@ -406,7 +414,7 @@ def test_a_forked_run_resumes_at_the_new_mu_from_the_same_policy(template, run_a
     assert float(kept.last_episodes) == float(source.state.curriculum.last_episodes)
     # another seed: the same policy, a fresh key, the seed in the config the evals read
     reseeded = fork_run.fork(run_a, tmp_path / "z", None, {}, seed=7)
-    seeded_run = Run.build(fork_run.load_run_config(tmp_path / "z"))
+    seeded_run = Run.build(load_run_config(tmp_path / "z"))
     assert reseeded["seed"] == seeded_run.config.seed == 7
     expect = seeded_run.checkpoint_identity()
     seeded = checkpoint.restore_latest(tmp_path / "z", template, expect=expect).state
@@ -451,11 +459,10 @@ def test_a_forked_run_resumes_at_the_new_mu_from_the_same_policy(template, run_a
 
 
 def test_a_staged_run_changes_its_settings_once_mu_reaches_each_stage(cfg, tmp_path):
-    """benchmarks/stages.py: at mu 0.5 the first stage applies after one iteration (train's
+    """mjx_skills/stages.py: at mu 0.5 the first stage applies after one iteration (train's
     until_mu stops there with a checkpoint, the run is forked into itself), the second
     (from 0.9) never comes; the metrics run on unbroken, and a resume applies nothing twice.
     Only the threshold changes: data the compiled iteration reads, so nothing recompiles."""
-    stages = benchmark_script("stages")
     steps = cfg.ppo.env_steps_per_iteration
     config = override(cfg, mu_init=0.5, total_steps=3 * steps)
     recipe = stages.parse_stages(
@@ -473,6 +480,10 @@ def test_a_staged_run_changes_its_settings_once_mu_reaches_each_stage(cfg, tmp_p
     assert float(restored.state.curriculum.threshold) == 50.0 and restored.step == 3
     assert [r["iteration"] for r in logs.read_metrics(run_dir)] == [1, 2, 3]
     assert sorted(p.name for p in tmp_path.iterdir()) == ["staged"]  # no .next / .old left
+    assert stages.planned_stages(run_dir) == recipe  # what a resume carries on through
+    with pytest.raises(RunDirError, match="already holds a run"):  # a new run never over it
+        stages.train_in_stages(config, run_dir, recipe, say=quiet)
+    assert stages.applied_stages(run_dir) == applied
     more = override(config, total_steps=5 * steps)
     assert stages.train_in_stages(more, run_dir, recipe, resume=True, say=quiet) == applied
     assert [r["iteration"] for r in logs.read_metrics(run_dir)] == [1, 2, 3, 4, 5]
@@ -480,7 +491,7 @@ def test_a_staged_run_changes_its_settings_once_mu_reaches_each_stage(cfg, tmp_p
 
 
 def fork_config(run_dir: pathlib.Path):
-    return benchmark_script("fork_run").load_run_config(run_dir)
+    return load_run_config(run_dir)
 
 
 @pytest.mark.parametrize(
@@ -495,14 +506,13 @@ def fork_config(run_dir: pathlib.Path):
 )
 def test_a_recipe_with_a_bad_stage_is_refused_in_one_line(items, problem):
     with pytest.raises(ValueError, match=re.escape(problem)):
-        benchmark_script("stages").parse_stages(items)
+        stages.parse_stages(items)
 
 
 def test_the_shipped_recipes_validate_at_every_stage():
-    """Each benchmarks/recipes/*.json: its task, preset and every stage's config are valid
+    """Each curricula/recipes/*.json: its task, preset and every stage's config are valid
     (a typo in a stage would otherwise surface only when training reached it)."""
-    stages = benchmark_script("stages")
-    recipes = sorted((pathlib.Path(stages.__file__).parent / "recipes").glob("*.json"))
+    recipes = sorted(stages.RECIPES.glob("*.json"))
     assert recipes
     for path in recipes:
         r = stages.load_recipe(path)
@@ -529,8 +539,7 @@ def test_skills_py_refuses_a_recipe_for_another_task_or_a_bad_setting_before_tra
     args, problem, tmp_path, capsys
 ):
     skills = benchmark_script("skills")
-    recipe = pathlib.Path(skills.__file__).parent / "recipes" / "wall_backflip.json"
-    argv = ["skills.py", *args, "--recipe", str(recipe), "--runs-dir", str(tmp_path)]
+    argv = ["skills.py", *args, "--recipe", "wall_backflip", "--runs-dir", str(tmp_path)]
     with mock.patch.object(sys, "argv", argv), pytest.raises(SystemExit) as exit:
         skills.main()
     assert exit.value.code == 2 and problem in capsys.readouterr().err

@@ -16,14 +16,19 @@ such a lineage down, so one command replays it:
                  "curriculum_threshold": 0.25}]}
 
 A stage's keys are `from_mu` (where it starts, increasing from stage to stage) and the
-changes fork_run.py makes: `task_options`, `settings` (ppo.* and env.* fields that keep the
-training state's shapes), `curriculum_metric`, `curriculum_threshold`, `curriculum_window`.
+changes a fork makes (mjx_skills/fork.py): `task_options`, `settings` (ppo.* and env.*
+fields that keep the training state's shapes), `curriculum_metric`, `curriculum_threshold`,
+`curriculum_window`.
 `train_in_stages` trains until the next stage's mu, forks the run in place with that
 stage's changes (the policy, optimiser and curriculum carry on; a new metric starts an
 empty window) and trains on, all within the config's one time budget. The run dir's
-`stages.json` records where each stage began, and lets a stopped run resume.
+`stages.json` records where each stage began, and its `recipe.json` the stages, so
+`--resume` carries a stopped run on through the stages still to come.
 
-    python benchmarks/skills.py wall_backflip --recipe benchmarks/recipes/wall_backflip.json
+Recipes ship in curricula/recipes/ (found by name) or come as a file:
+
+    mjx-skills train wall_backflip --recipe wall_backflip
+    python benchmarks/skills.py wall_backflip --recipe wall_backflip
 """
 
 from __future__ import annotations
@@ -35,12 +40,15 @@ import shutil
 import time
 from collections.abc import Callable
 
-from fork_run import fork, forked_config  # benchmarks/, this script's folder
-
+from mjx_skills import curricula
 from mjx_skills.config import TrainConfig
-from mjx_skills.train import load_run_config, train
+from mjx_skills.fork import fork, forked_config
+from mjx_skills.train import load_run_config, prepare_run_dir, train
 
+RECIPES = pathlib.Path(curricula.__file__).parent / "recipes"  # the shipped ones
 STAGES = "stages.json"  # in the run dir: the stages applied so far
+PLAN = "recipe.json"  # in the run dir: all its stages, so that a resume knows what comes
+RESUMABLE = ("total_steps", "eval_every", "checkpoint_every")  # what a resume may change
 RECIPE_KEYS = {"task", "preset", "settings", "task_options", "stages"}
 
 
@@ -100,10 +108,23 @@ def parse_stages(items: list) -> tuple[Stage, ...]:
     return tuple(stages)
 
 
-def load_recipe(path: pathlib.Path) -> Recipe:
-    """A recipe file (see the module docstring)."""
+def recipe_path(name_or_path: str | pathlib.Path) -> pathlib.Path:
+    """A recipe file as given, else the shipped recipe of that name (curricula/recipes/)."""
+    path = pathlib.Path(name_or_path)
+    if path.exists() or path.suffix:
+        return path
+    shipped = RECIPES / f"{path}.json"
+    if not shipped.exists():
+        names = ", ".join(sorted(p.stem for p in RECIPES.glob("*.json")))
+        raise ValueError(f"no recipe {str(path)!r}: give a file or one of {names}")
+    return shipped
+
+
+def load_recipe(name_or_path: str | pathlib.Path) -> Recipe:
+    """A recipe by name or file (see the module docstring)."""
+    path = recipe_path(name_or_path)
     try:
-        d = json.loads(pathlib.Path(path).read_text())
+        d = json.loads(path.read_text())
     except (OSError, json.JSONDecodeError) as e:
         raise ValueError(f"cannot read recipe {path}: {e}") from None
     if not isinstance(d, dict) or "task" not in d:
@@ -118,6 +139,17 @@ def load_recipe(path: pathlib.Path) -> Recipe:
         task_options=dict(d.get("task_options", {})),
         stages=parse_stages(d.get("stages", [])),
     )
+
+
+def planned_stages(run_dir: pathlib.Path) -> tuple[Stage, ...] | None:
+    """The stages a staged run was started with (None: not a staged run)."""
+    path = pathlib.Path(run_dir) / PLAN
+    if not path.exists():
+        return None
+    try:
+        return parse_stages(json.loads(path.read_text())["stages"])
+    except (OSError, ValueError, KeyError, TypeError) as e:
+        raise ValueError(f"{path} is unreadable: {e}") from None
 
 
 def check(config: TrainConfig, stages: tuple[Stage, ...]) -> None:
@@ -149,8 +181,9 @@ def fork_in_place(run_dir: pathlib.Path, stage: Stage) -> dict:
         r_bar=stage.curriculum_threshold,
         window=stage.curriculum_window,
     )
-    if (run_dir / STAGES).exists():
-        shutil.copy(run_dir / STAGES, new / STAGES)
+    for name in (STAGES, PLAN):
+        if (run_dir / name).exists():
+            shutil.copy(run_dir / name, new / name)
     run_dir.rename(old)
     new.rename(run_dir)
     shutil.rmtree(old)
@@ -164,21 +197,28 @@ def train_in_stages(
     resume: bool = False,
     say: Callable[[str], None] = print,
     reporter: Callable[[dict], None] | None = None,
+    devices=None,
 ) -> list[dict]:
     """Train `config` in `run_dir`, applying each stage once mu reaches its from_mu, within
     config.max_minutes (0: no limit) and config.total_steps in all. Returns the stages
     applied, each with the iteration and wall seconds it began at (also in stages.json).
 
-    With `resume`, the run dir's own config and stages.json say where it stands."""
+    With `resume`, the run dir's own config and stages.json say where it stands; a new
+    run's dir gets recipe.json first, so a resume after any stop knows its stages."""
     run_dir = pathlib.Path(run_dir)
     check(config, stages)
     applied = applied_stages(run_dir) if resume else []
+    if not resume:
+        prepare_run_dir(run_dir, config)  # refuses a dir that holds a run: nothing is lost
+        plan = {"stages": [dataclasses.asdict(stage) for stage in stages]}
+        (run_dir / PLAN).write_text(json.dumps(plan, indent=1) + "\n")
     t_start = time.perf_counter()
     for k in range(len(applied), len(stages) + 1):
         stage = stages[k] if k < len(stages) else None
         current = config
         if resume:  # the run's config as saved (a stage may have changed it); this budget
-            current = dataclasses.replace(load_run_config(run_dir), total_steps=config.total_steps)
+            kept = {name: getattr(config, name) for name in RESUMABLE}
+            current = dataclasses.replace(load_run_config(run_dir), **kept)
         left = 0.0
         if config.max_minutes:
             left = config.max_minutes - (time.perf_counter() - t_start) / 60.0
@@ -186,7 +226,7 @@ def train_in_stages(
                 break
         current = dataclasses.replace(current, max_minutes=left)
         until = stage.from_mu if stage else None
-        row = train(current, run_dir, resume, reporter=reporter, say=say, until_mu=until)
+        row = train(current, run_dir, resume, devices, reporter, say, until_mu=until)
         resume = True
         if stage is None or not row.get("reached_until_mu"):
             break  # the last stage ran to the end; or a signal, time or steps stopped it
