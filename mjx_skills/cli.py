@@ -308,9 +308,15 @@ def _size(text: str) -> tuple[int, int]:
 
 
 def cmd_tasks(args) -> int:
+    from mjx_skills.stages import shipped_recipes
     from mjx_skills.tasks import TASKS, task_options
 
-    summaries = [t.summary() | {"options": task_options(n)} for n, t in TASKS.items()]
+    recipes = shipped_recipes()
+    summaries = [
+        t.summary()
+        | {"options": task_options(n), "recipes": [r for r, task in recipes.items() if task == n]}
+        for n, t in TASKS.items()
+    ]
     if args.json:
         print(json.dumps(summaries, indent=2))
     else:
@@ -319,6 +325,8 @@ def cmd_tasks(args) -> int:
             if s["options"]:
                 opts = ", ".join(f"{k}={v:g}" for k, v in s["options"].items())
                 print(f"{'':<14} options (--task-option): {opts}")
+            if s["recipes"]:
+                print(f"{'':<14} staged recipe (--recipe): {', '.join(s['recipes'])}")
     return 0
 
 
@@ -417,7 +425,7 @@ def cmd_train(args) -> int:
     from mjx_skills import logs
     from mjx_skills.env import warp_installed
     from mjx_skills.progress import Progress
-    from mjx_skills.stages import check, train_in_stages
+    from mjx_skills.stages import check, shipped_recipes, train_in_stages
     from mjx_skills.train import train
 
     devices = jax.local_devices()
@@ -445,6 +453,9 @@ def cmd_train(args) -> int:
         f"{config.ppo.num_envs} envs, {config.total_steps:,} env steps -> {run_dir}",
         flush=True,
     )
+    recipes = [r for r, task in shipped_recipes().items() if task == config.task]
+    if recipes and not stages and args.resume is None:
+        print(f"{config.task} has a staged recipe, which trains it further: --recipe {recipes[0]}")
     with Progress(enabled=not args.quiet) as progress:
         common = dict(resume=args.resume is not None, reporter=progress.update, say=progress.say)
         if stages:

@@ -108,6 +108,11 @@ def parse_stages(items: list) -> tuple[Stage, ...]:
     return tuple(stages)
 
 
+def shipped_recipes() -> dict[str, str]:
+    """The recipes in curricula/recipes/, by name: the task each trains."""
+    return {p.stem: json.loads(p.read_text())["task"] for p in sorted(RECIPES.glob("*.json"))}
+
+
 def recipe_path(name_or_path: str | pathlib.Path) -> pathlib.Path:
     """A recipe file as given, else the shipped recipe of that name (curricula/recipes/)."""
     path = pathlib.Path(name_or_path)

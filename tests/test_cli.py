@@ -263,6 +263,10 @@ def test_tasks_json(capsys):
         "touch_ends": 1.0,
     }
     assert by_name["locomotion"]["options"] == {}
+    assert (by_name["wall_backflip"]["recipes"], by_name["backflip"]["recipes"]) == (
+        ["wall_backflip"],
+        [],
+    )
     assert by_name["backflip"]["action_scale"] == 0.8
     # the flips decide per iteration, the environment-driven tasks on num_envs episodes
     assert by_name["backflip"]["curriculum_window"] == by_name["barrel_roll"]["curriculum_window"]
