@@ -122,7 +122,9 @@ collect() {  # each job as one file, $OUT/JOB.tgz (a call brings back 8 files: 8
       done
     done
     parts=$(cd "$j" && ls -d results log runs 2>/dev/null || true)
-    tar czf "$OUT/$(basename "$j").tgz" -C "$j" ${skip[@]+"${skip[@]}"} $parts
+    # a running job's log and metrics grow while tar reads them: its exit 1 ("file changed
+    # as we read it") still leaves a whole archive; only worse (2) fails the call
+    tar czf "$OUT/$(basename "$j").tgz" -C "$j" ${skip[@]+"${skip[@]}"} $parts || [ $? -eq 1 ]
   done
 }
 
