@@ -116,7 +116,7 @@ def shipped_recipes() -> dict[str, str]:
 def recipe_path(name_or_path: str | pathlib.Path) -> pathlib.Path:
     """A recipe file as given, else the shipped recipe of that name (curricula/recipes/)."""
     path = pathlib.Path(name_or_path)
-    if path.exists() or path.suffix:
+    if path.is_file() or path.suffix:  # a run dir named like a recipe is no recipe
         return path
     shipped = RECIPES / f"{path}.json"
     if not shipped.exists():

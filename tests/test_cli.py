@@ -313,9 +313,10 @@ def test_flip_preset_reaches_the_config():
     assert config.curriculum_step == 0.3 and config.seed == 2 and config.task == "backflip"
 
 
-def test_a_recipe_reaches_the_config_under_the_flags_given():
+def test_a_recipe_reaches_the_config_under_the_flags_given(in_tmp):
     """`--recipe wall_backflip`: its preset, settings and task options, then the command
-    line's over them; a resumed run keeps its own stages."""
+    line's over them. A folder named like it here (a run dir, say) is not the recipe."""
+    (in_tmp / "wall_backflip").mkdir()
     config = train_config("wall_backflip", "--recipe", "wall_backflip")
     assert (config.ppo.num_envs, config.curriculum_threshold) == (128, 5.0)  # flip preset
     assert (config.ppo.max_action_std, config.ppo.command_normalization) == (0.3, "curriculum")
