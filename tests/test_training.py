@@ -38,6 +38,7 @@ from mjx_skills.brax_parts import networks as ppo_networks
 from mjx_skills.checkpoint import CheckpointError
 from mjx_skills.config import PRESETS, override
 from mjx_skills.evaluate import load_run
+from mjx_skills.fork import fork
 from mjx_skills.tasks import get_task
 from mjx_skills.train import (
     Run,
@@ -344,27 +345,27 @@ def test_checkpoint_of_another_run(cfg, template, run_a):
 
 
 def test_a_fork_of_the_best_checkpoint_starts_from_it(template, copy_a, tmp_path):
-    """fork_run.py --best reads best/, not the newest rolling checkpoint."""
-    fork_run = benchmark_script("fork_run")
+    """A fork of best/ (fork_run.py --best) reads it, not the newest rolling checkpoint."""
     shutil.rmtree(copy_a / checkpoint.CHECKPOINT_DIR / str(ITERATIONS))  # newest now 4
     assert checkpoint.steps(copy_a, checkpoint.BEST_DIR) == [ITERATIONS]
-    out = fork_run.fork(copy_a, tmp_path / "fork", None, {}, best=True)
+    out = fork(copy_a, tmp_path / "fork", None, {}, best=True)
     assert out["iteration"] == ITERATIONS and out["source"].endswith("best")
     forked = checkpoint.restore_latest(tmp_path / "fork", template)
     best = checkpoint.restore_latest(copy_a, template, folder=checkpoint.BEST_DIR)
     assert int(forked.state.iteration) == ITERATIONS and "score" not in forked.meta
     same = jax.tree.map(np.array_equal, forked.state.params, best.state.params)
     assert all(jax.tree.leaves(same))
-    assert fork_run.fork(copy_a, tmp_path / "newest", None, {})["iteration"] == 4
+    assert fork(copy_a, tmp_path / "newest", None, {})["iteration"] == 4
 
 
 def test_a_forked_run_resumes_at_the_new_mu_from_the_same_policy(template, run_a, tmp_path):
-    """benchmarks/fork_run.py: the copy's checkpoint passes --resume's identity check with
+    """mjx_skills/fork.py: the copy's checkpoint passes --resume's identity check with
     its own config.json, holds the source's policy at the new mu, and keeps the metrics up
-    to it; the source is untouched. Bad input gets one line, exit 2, and no copy."""
+    to it; the source is untouched. Bad input to benchmarks/fork_run.py gets one line, exit
+    2, and no copy."""
     fork_run = benchmark_script("fork_run")
     dst = tmp_path / "fork"
-    out = fork_run.fork(run_a, dst, 0.5, {})
+    out = fork(run_a, dst, 0.5, {})
     assert (out["iteration"], out["mu_after"]) == (ITERATIONS, 0.5)
     forked_run = Run.build(load_run_config(dst))
     forked = checkpoint.restore_latest(dst, template, expect=forked_run.checkpoint_identity())
@@ -375,12 +376,12 @@ def test_a_forked_run_resumes_at_the_new_mu_from_the_same_policy(template, run_a
     assert all(jax.tree.leaves(same))
     assert [r["iteration"] for r in logs.read_metrics(dst)] == list(range(1, ITERATIONS + 1))
     assert checkpoint.steps(dst) == [ITERATIONS] and checkpoint.steps(run_a) == [2, 4, 6]
-    retreating = fork_run.fork(run_a, tmp_path / "r", None, {}, retreat=-1.0)
+    retreating = fork(run_a, tmp_path / "r", None, {}, retreat=-1.0)
     assert (retreating["curriculum_retreat"], retreating["mu_after"]) == (-1.0, out["mu_before"])
     retreat_run = Run.build(load_run_config(tmp_path / "r"))
     assert retreat_run.config.curriculum_retreat == -1.0
     checkpoint.restore_latest(tmp_path / "r", template, expect=retreat_run.checkpoint_identity())
-    patient = fork_run.fork(run_a, tmp_path / "p", 0.5, {}, retreat=-1.0, patience=3)
+    patient = fork(run_a, tmp_path / "p", 0.5, {}, retreat=-1.0, patience=3)
     retreat_flags = patient["curriculum_retreat_patience"], patient["curriculum_retreat_depth"]
     assert retreat_flags == (3, None)
     patient_run = Run.build(load_run_config(tmp_path / "p"))
@@ -391,13 +392,13 @@ def test_a_forked_run_resumes_at_the_new_mu_from_the_same_policy(template, run_a
     assert (int(r.patience), int(r.failed_windows), float(r.peak_mu)) == (3, 0, 0.5)
     assert float(r.depth) == np.inf and float(resumed.state.curriculum.mu) == 0.5
     # --set: a PPO setting that keeps the state's shapes, written into the fork's config
-    capped = fork_run.fork(run_a, tmp_path / "s", None, {}, settings={"ppo.max_action_std": 0.3})
+    capped = fork(run_a, tmp_path / "s", None, {}, settings={"ppo.max_action_std": 0.3})
     assert capped["settings"] == {"ppo.max_action_std": 0.3}
     capped_run = Run.build(load_run_config(tmp_path / "s"))
     assert capped_run.config.ppo.max_action_std == 0.3
     checkpoint.restore_latest(tmp_path / "s", template, expect=capped_run.checkpoint_identity())
     # a curriculum metric: config and saved state judge it, from an empty window
-    judged = fork_run.fork(run_a, tmp_path / "m", None, {}, metric="success", r_bar=0.5)
+    judged = fork(run_a, tmp_path / "m", None, {}, metric="success", r_bar=0.5)
     assert (judged["curriculum_metric"], judged["curriculum_threshold"]) == ("success", 0.5)
     judged_run = Run.build(load_run_config(tmp_path / "m"))
     expect = judged_run.checkpoint_identity()
@@ -405,7 +406,7 @@ def test_a_forked_run_resumes_at_the_new_mu_from_the_same_policy(template, run_a
     assert (float(c.threshold), float(c.last_episodes)) == (0.5, 0.0)
     assert np.isnan(float(c.last_mean_return)) and float(c.mu) == out["mu_before"]
     # a wider window: each decision pools more episodes, from those pooled so far on
-    wide = fork_run.fork(run_a, tmp_path / "w", None, {}, window=4.0)
+    wide = fork(run_a, tmp_path / "w", None, {}, window=4.0)
     wide_run = Run.build(load_run_config(tmp_path / "w"))
     assert wide["curriculum_min_episodes"] == 4.0 * wide_run.config.ppo.num_envs
     assert wide_run.config.curriculum_window == 4.0
@@ -413,7 +414,7 @@ def test_a_forked_run_resumes_at_the_new_mu_from_the_same_policy(template, run_a
     kept = checkpoint.restore_latest(tmp_path / "w", template, expect=expect).state.curriculum
     assert float(kept.last_episodes) == float(source.state.curriculum.last_episodes)
     # another seed: the same policy, a fresh key, the seed in the config the evals read
-    reseeded = fork_run.fork(run_a, tmp_path / "z", None, {}, seed=7)
+    reseeded = fork(run_a, tmp_path / "z", None, {}, seed=7)
     seeded_run = Run.build(load_run_config(tmp_path / "z"))
     assert reseeded["seed"] == seeded_run.config.seed == 7
     expect = seeded_run.checkpoint_identity()
@@ -475,8 +476,9 @@ def test_a_staged_run_changes_its_settings_once_mu_reaches_each_stage(cfg, tmp_p
     applied = stages.train_in_stages(config, run_dir, recipe, say=quiet)
     assert [(a["stage"], a["iteration"], a["mu"]) for a in applied] == [(0, 1, 0.5)]
     assert json.loads((run_dir / stages.STAGES).read_text()) == applied
-    assert fork_config(run_dir).curriculum_threshold == 50.0
-    restored = checkpoint.restore_latest(run_dir, Run.build(fork_config(run_dir)).initial_state())
+    assert load_run_config(run_dir).curriculum_threshold == 50.0
+    initial = Run.build(load_run_config(run_dir)).initial_state()
+    restored = checkpoint.restore_latest(run_dir, initial)
     assert float(restored.state.curriculum.threshold) == 50.0 and restored.step == 3
     assert [r["iteration"] for r in logs.read_metrics(run_dir)] == [1, 2, 3]
     assert sorted(p.name for p in tmp_path.iterdir()) == ["staged"]  # no .next / .old left
@@ -487,11 +489,7 @@ def test_a_staged_run_changes_its_settings_once_mu_reaches_each_stage(cfg, tmp_p
     more = override(config, total_steps=5 * steps)
     assert stages.train_in_stages(more, run_dir, recipe, resume=True, say=quiet) == applied
     assert [r["iteration"] for r in logs.read_metrics(run_dir)] == [1, 2, 3, 4, 5]
-    assert fork_config(run_dir).curriculum_threshold == 50.0
-
-
-def fork_config(run_dir: pathlib.Path):
-    return load_run_config(run_dir)
+    assert load_run_config(run_dir).curriculum_threshold == 50.0
 
 
 @pytest.mark.parametrize(
