@@ -38,7 +38,7 @@ from mjx_skills.cli import parse_task_option
 from mjx_skills.config import PRESETS, TrainConfig, override
 from mjx_skills.curricula import threshold
 from mjx_skills.evaluate import evaluate_run
-from mjx_skills.stages import check, load_recipe, train_in_stages
+from mjx_skills.stages import check, load_recipe, starting_config, train_in_stages
 from mjx_skills.train import train
 
 MINUTES = {
@@ -127,17 +127,15 @@ def task_config(spec: str, a: argparse.Namespace) -> tuple[TrainConfig, dict]:
     task, task_minutes = parse_task(spec)
     recipe = a.recipe
     preset = a.preset or (recipe and recipe.preset) or "gpu"
-    settings = (recipe.settings if recipe else {}) | dict(a.settings)
-    options = (recipe.task_options if recipe else {}) | dict(a.task_options)
-    config = override(
+    base = override(
         PRESETS[preset],
-        task=task,
         seed=a.seed,
         total_steps=a.steps,
         max_minutes=task_minutes or a.minutes or MINUTES.get(task, 15.0),
-        task_options=tuple(options.items()),  # the last of a repeated name wins
-        **({"ppo.num_envs": a.num_envs} | settings),  # --set ppo.num_envs=N wins
     )
+    given = {"ppo.num_envs": a.num_envs} | dict(a.settings)  # --set ppo.num_envs=N wins
+    config = starting_config(base, task, recipe, dict(a.task_options), given)
+    settings = (recipe.settings if recipe else {}) | dict(a.settings)
     return config, settings
 
 

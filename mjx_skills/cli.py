@@ -335,6 +335,7 @@ def _train_config(args):
     import jax
 
     from mjx_skills.config import PRESETS, override
+    from mjx_skills.stages import starting_config
     from mjx_skills.tasks import get_task
     from mjx_skills.train import load_run_config
 
@@ -384,16 +385,14 @@ def _train_config(args):
         return override(config, **changed)
     if not args.task:
         raise UsageError("train needs a TASK (see `mjx-skills tasks`) or --resume RUN_DIR")
+    get_task(args.task)  # an unknown task -> ValueError
     recipe = _recipe(args)
     preset = args.preset or (recipe and recipe.preset)
     preset = preset or ("cpu" if jax.default_backend() == "cpu" else "gpu")
-    options = (recipe.task_options if recipe else {}) | dict(args.task_options or ())
-    get_task(args.task, options)  # unknown task or option, bad value -> ValueError
-    given = {k: v for k, v in overrides.items() if v is not None}  # over the recipe's
-    settings = (recipe.settings if recipe else {}) | given
-    return override(
-        PRESETS[preset], task=args.task, task_options=tuple(options.items()), **settings
-    )
+    options = dict(args.task_options or ())  # the last of a repeated name wins
+    config = starting_config(PRESETS[preset], args.task, recipe, options, overrides)
+    get_task(args.task, dict(config.task_options))  # an unknown option, bad value
+    return config
 
 
 def _recipe(args):
