@@ -213,6 +213,13 @@ def build_parser() -> argparse.ArgumentParser:
         help="stop after this many minutes, with a checkpoint",
     )
     t.add_argument(
+        "--until-success",
+        type=_finite_float,
+        dest="until_success",
+        metavar="RATE",
+        help="stop, with a checkpoint, once an evaluation at mu = 1 succeeds this often",
+    )
+    t.add_argument(
         "--recipe",
         metavar="NAME|FILE",
         help="train in stages whose settings change as mu climbs (curricula/recipes/)",
@@ -335,7 +342,7 @@ def _train_config(args):
     import jax
 
     from mjx_skills.config import PRESETS, override
-    from mjx_skills.stages import starting_config
+    from mjx_skills.stages import RESUMABLE, starting_config
     from mjx_skills.tasks import get_task
     from mjx_skills.train import load_run_config
 
@@ -368,6 +375,7 @@ def _train_config(args):
         "curriculum_retreat_depth": args.curriculum_retreat_depth,
         "curriculum_metric": args.curriculum_metric,
         "max_minutes": args.max_minutes,
+        "until_success": args.until_success,
     }
     if args.resume is not None:
         if args.recipe:
@@ -378,7 +386,7 @@ def _train_config(args):
         if args.task_options:
             raise UsageError("--resume continues the saved config; cannot change task options")
         changed = {k: v for k, v in overrides.items() if v is not None}
-        allowed = {"total_steps", "eval_every", "checkpoint_every", "max_minutes"}
+        allowed = {*RESUMABLE, "max_minutes"}
         if set(changed) - allowed:
             names = ", ".join(sorted(set(changed) - allowed))
             raise UsageError(f"--resume continues the saved config; cannot change {names}")

@@ -32,6 +32,9 @@ class TrainConfig:
     checkpoint_every: int = 50  # iterations between checkpoints (and at the end)
     checkpoint_minutes: float = 0.0  # also checkpoint when this much wall time passed (0: off)
     max_minutes: float = 0.0  # stop (with a checkpoint) after this long in one command (0: off)
+    # stop (with a checkpoint) once an evaluation at mu = 1 (eval_envs episodes, the policy's
+    # mode) succeeds at least this often (0: off): a skill learned frees the GPU for the next
+    until_success: float = 0.0
     keep_checkpoints: int = 3
     mu_init: float = 0.0
     # the threshold rule's R_bar and step (None: the task's). The task's R_bar is chosen
@@ -93,6 +96,8 @@ class TrainConfig:
             raise ValueError(f"checkpoint_minutes must be >= 0, got {self.checkpoint_minutes}")
         if not 0.0 <= self.max_minutes <= 1e7:
             raise ValueError(f"max_minutes must be in [0, 1e7], got {self.max_minutes}")
+        if not 0.0 <= self.until_success <= 1.0:
+            raise ValueError(f"until_success must be in [0, 1], got {self.until_success}")
         if not 1 <= self.eval_envs <= 2**20:
             raise ValueError(f"eval_envs must be in 1..{2**20}, got {self.eval_envs}")
         if not 0.0 <= self.mu_init <= 1.0:

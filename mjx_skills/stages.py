@@ -48,7 +48,8 @@ from mjx_skills.train import load_run_config, prepare_run_dir, train
 RECIPES = pathlib.Path(curricula.__file__).parent / "recipes"  # the shipped ones
 STAGES = "stages.json"  # in the run dir: the stages applied so far
 PLAN = "recipe.json"  # in the run dir: all its stages, so that a resume knows what comes
-RESUMABLE = ("total_steps", "eval_every", "checkpoint_every")  # what a resume may change
+# what a resume may change (and max_minutes, a budget per command)
+RESUMABLE = ("total_steps", "eval_every", "checkpoint_every", "until_success")
 RECIPE_KEYS = {"task", "preset", "settings", "task_options", "stages"}
 
 

@@ -281,6 +281,14 @@ def target_score(
     return score if all(math.isfinite(v) for v in score) else None
 
 
+def learned_enough(row: dict, until_success: float) -> bool:
+    """Whether an evaluated row's success at mu = 1 reaches `until_success` (0: never). A
+    row with no evaluation, or one where the curriculum still sits below 1, can count: the
+    evaluation runs at the target itself."""
+    rate = row.get("eval_mu1/success_rate")
+    return bool(until_success) and rate is not None and rate >= until_success
+
+
 def _ordered(success: float, ret: float, progress: float) -> tuple[float, float, float]:
     """The score tuple: a policy that succeeds at mu = 1 is next ranked by its return
     there, one that never does by its curriculum progress."""
@@ -388,6 +396,8 @@ def train(
     curriculum at or above that mu (the rule's tolerance, threshold.ON_TOP): where a
     staged run (mjx_skills/stages.py) changes its settings; the row returned then says
     `reached_until_mu` (a signal or the time limit in that iteration stops it instead).
+    config.until_success ends it, with a checkpoint, after an evaluation that succeeds that
+    often at mu = 1.
     """
     run_dir = pathlib.Path(run_dir)
     run = Run.build(config, devices)
@@ -435,6 +445,7 @@ def train(
                     warming.result()  # compiled (and any error it raised, raised here)
                     row |= run.eval_row(state)
                     score = target_score(row, r_bar, config.curriculum_metric)
+                learned = learned_enough(row, config.until_success)
                 log.write(row)
                 if score is not None and (best_so_far is None or score > best_so_far):
                     best = {"score": list(score), "mu": row["mu"]}
@@ -445,7 +456,7 @@ def train(
                 timed = config.checkpoint_minutes and (
                     time.perf_counter() - last_save >= 60.0 * config.checkpoint_minutes
                 )
-                if it % config.checkpoint_every == 0 or last or timed:
+                if it % config.checkpoint_every == 0 or last or timed or learned:
                     _save(run, run_dir, it, state, row["wall_s"])
                     last_save = time.perf_counter()
                 if stop:
@@ -457,7 +468,14 @@ def train(
                         f"iteration {it} in {run_dir}"
                     )
                     break
-                if reached:  # only when no signal or time limit stopped it first
+                if learned:
+                    rate = row["eval_mu1/success_rate"]
+                    say(
+                        f"learned: {rate:.0%} success at mu = 1 (until {config.until_success:g})"
+                        f": saved checkpoint at iteration {it} in {run_dir}"
+                    )
+                    break
+                if reached:  # only when no signal, time limit or success stopped it first
                     mu = row["mu"]
                     say(f"reached mu {mu:.4g}: saved checkpoint at iteration {it} in {run_dir}")
                     row["reached_until_mu"] = True  # after logging: for the caller alone

@@ -117,6 +117,8 @@ def tiny_run_dir(path, **fields):
         (["locomotion", "--action-scale", "0"], "action scale must be in (0, 3] rad"),
         (["backflip", "--action-scale", "3.5"], "action scale must be in (0, 3] rad"),
         (["backflip", "--action-scale", "far"], "--action-scale"),
+        (["backflip", "--until-success", "1.5"], "until_success must be in [0, 1]"),
+        (["backflip", "--until-success", "nan"], "--until-success"),
         (["locomotion", "--devices", "64"], "--devices"),
         (["locomotion", "--preset", "huge"], "--preset"),
         (["locomotion", "--no-such-flag"], "--no-such-flag"),

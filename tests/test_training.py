@@ -45,6 +45,7 @@ from mjx_skills.train import (
     RunDirError,
     best_score,
     curriculum_row,
+    learned_enough,
     load_run_config,
     target_score,
     train,
@@ -916,6 +917,37 @@ def test_time_limit_stops_with_a_checkpoint_and_resumes(cfg, tmp_path):
     assert said[-1].startswith("time limit of 1e-06 min: saved checkpoint at iteration 1")
     row = train(cfg, tmp_path, resume=True, say=quiet)
     assert row["iteration"] == ITERATIONS
+
+
+@pytest.mark.parametrize(
+    "row, until, learned",
+    [
+        ({"eval_mu1/success_rate": 0.9}, 0.9, True),  # at the rate counts
+        ({"eval_mu1/success_rate": 0.89}, 0.9, False),
+        ({"eval_mu1/success_rate": 1.0}, 0.0, False),  # 0: off
+        ({"mu": 1.0}, 0.5, False),  # not evaluated this iteration
+    ],
+)
+def test_learned_enough(row, until, learned):
+    assert learned_enough(row, until) is learned
+
+
+def test_until_success_stops_at_the_first_evaluation_that_reaches_it(cfg, tmp_path, monkeypatch):
+    """The tiny policy succeeds nowhere, so the evaluation's success at mu = 1 is set by
+    iteration: 0.25 at 2, 0.75 at 3. At until_success 0.5 the run stops at 3, saved."""
+    real = Run.eval_row
+    rates = {2: 0.25, 3: 0.75}
+
+    def eval_row(self, state):
+        return real(self, state) | {"eval_mu1/success_rate": rates.get(int(state.iteration), 0.0)}
+
+    monkeypatch.setattr(Run, "eval_row", eval_row)
+    said: list[str] = []
+    config = override(cfg, eval_every=1, checkpoint_every=10, until_success=0.5)
+    row = train(config, tmp_path, say=said.append)
+    assert row["iteration"] == 3 and checkpoint.steps(tmp_path) == [3]
+    assert [r["iteration"] for r in logs.read_metrics(tmp_path)] == [1, 2, 3]
+    assert said[-1].startswith("learned: 75% success at mu = 1 (until 0.5): saved checkpoint at")
 
 
 def test_eval_command_writes_eval_json(run_a, capsys):
