@@ -162,6 +162,7 @@ def _structural(config: TrainConfig) -> dict:
         "checkpoint_every",
         "checkpoint_minutes",
         "max_minutes",
+        "until_success",
         "keep_checkpoints",
         "eval_envs",
     ):

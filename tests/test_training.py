@@ -948,6 +948,9 @@ def test_until_success_stops_at_the_first_evaluation_that_reaches_it(cfg, tmp_pa
     assert row["iteration"] == 3 and checkpoint.steps(tmp_path) == [3]
     assert [r["iteration"] for r in logs.read_metrics(tmp_path)] == [1, 2, 3]
     assert said[-1].startswith("learned: 75% success at mu = 1 (until 0.5): saved checkpoint at")
+    # a stopping rule, not the run's shape: a resume may change it (here: off) and go on
+    row = train(override(config, until_success=0.0), tmp_path, resume=True, say=quiet)
+    assert row["iteration"] == ITERATIONS
 
 
 def test_eval_command_writes_eval_json(run_a, capsys):
