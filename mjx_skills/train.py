@@ -284,8 +284,8 @@ def target_score(
 
 def learned_enough(row: dict, until_success: float) -> bool:
     """Whether an evaluated row's success at mu = 1 reaches `until_success` (0: never). A
-    row with no evaluation, or one where the curriculum still sits below 1, can count: the
-    evaluation runs at the target itself."""
+    row without an evaluation never counts; one where the curriculum still sits below 1
+    can, as the evaluation runs at the target itself."""
     rate = row.get("eval_mu1/success_rate")
     return bool(until_success) and rate is not None and rate >= until_success
 
