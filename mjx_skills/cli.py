@@ -584,12 +584,24 @@ def cmd_render(args) -> int:
     return 0
 
 
+def import_mujoco() -> None:
+    """mujoco picks its GL backend when first imported, and a MUJOCO_GL it cannot use (a
+    typo, a backend whose library is missing) fails there, under every command: one line."""
+    try:
+        import mujoco  # noqa: F401
+    except (ImportError, OSError, RuntimeError) as e:
+        gl = os.environ.get("MUJOCO_GL")
+        hint = f" (MUJOCO_GL is {gl!r}: set it to egl or osmesa, or unset it)" if gl else ""
+        raise UsageError(f"cannot import mujoco: {e}{hint}") from None
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     try:
         args = parser.parse_args(argv)
         if args.command == "render":  # mujoco picks its GL backend when first imported
             os.environ.setdefault("MUJOCO_GL", "egl")
+        import_mujoco()
         from mjx_skills import checkpoint
 
         commands = {
@@ -605,13 +617,14 @@ def main(argv: list[str] | None = None) -> int:
     except SystemExit as e:  # --help
         return int(e.code or 0)
     except Exception as e:  # noqa: BLE001
-        from mjx_skills.checkpoint import CheckpointError
-        from mjx_skills.train import RunDirError
+        if not isinstance(e, UsageError):  # these import mujoco, which a UsageError may name
+            from mjx_skills.checkpoint import CheckpointError
+            from mjx_skills.train import RunDirError
 
-        if isinstance(e, (UsageError, CheckpointError, RunDirError)):
-            print(f"mjx-skills: error: {e}", file=sys.stderr)
-            return EXIT_USAGE
-        raise
+            if not isinstance(e, (CheckpointError, RunDirError)):
+                raise
+        print(f"mjx-skills: error: {e}", file=sys.stderr)
+        return EXIT_USAGE
 
 
 if __name__ == "__main__":

@@ -8,7 +8,11 @@ unless you chose one.
 
 from __future__ import annotations
 
+import contextlib
+import gc
+import os
 import pathlib
+import sys
 
 import jax
 import jax.numpy as jnp
@@ -111,13 +115,41 @@ def frames(
         data.mocap_pos[:] = mocap_pos
     width, height = size
     out = []
-    with mujoco.Renderer(model, height=height, width=width) as renderer:
+    with open_renderer(model, height, width) as renderer:
         for q in qpos[::every]:
             data.qpos[:] = q
             mujoco.mj_forward(model, data)
             renderer.update_scene(data, camera=camera)
             out.append(renderer.render().copy())
     return out
+
+
+@contextlib.contextmanager
+def _unraisable_silenced():
+    hook = sys.unraisablehook
+    sys.unraisablehook = lambda _: None
+    try:
+        yield
+    finally:
+        sys.unraisablehook = hook
+
+
+def open_renderer(model: mujoco.MjModel, height: int, width: int) -> mujoco.Renderer:
+    """MuJoCo's offscreen renderer. A GL backend that cannot start (MUJOCO_GL=osmesa without
+    libOSMesa, EGL without a driver) fails deep in PyOpenGL, and the half-built context's
+    `__del__` fails again when freed: here that is one ValueError naming the backend (the
+    CLI's one-line error), and the second failure is not printed."""
+    with _unraisable_silenced():
+        try:
+            return mujoco.Renderer(model, height=height, width=width)
+        except Exception as e:  # noqa: BLE001 - whatever the backend raises
+            reason = f"{type(e).__name__}: {str(e).splitlines()[0] if str(e) else ''}"
+        gc.collect()  # the failed context, freed while its __del__'s error is silenced
+    backend = os.environ.get("MUJOCO_GL") or "mujoco's default"
+    raise ValueError(
+        f"cannot open MuJoCo's renderer with MUJOCO_GL={backend} ({reason}); headless it "
+        "needs EGL (libegl1) or OSMesa (libosmesa6)"
+    )
 
 
 def caption(image: np.ndarray, text: str) -> np.ndarray:

@@ -416,3 +416,40 @@ def test_console_script(tmp_path):
     assert len(lines) == 1, done.stderr
     assert lines[-1].startswith(ERROR_PREFIX) and "nosuchtask" in lines[-1]
     assert list(tmp_path.iterdir()) == []
+
+    # mujoco picks its GL backend at import: a MUJOCO_GL it cannot use fails every command
+    bad_gl = os.environ | {"MUJOCO_GL": "bogus"}
+    done = subprocess.run(
+        [exe, "tasks"], capture_output=True, text=True, timeout=120, cwd=tmp_path, env=bad_gl
+    )
+    assert done.returncode == 2, done.stderr
+    lines = done.stderr.splitlines()
+    assert len(lines) == 1 and "Traceback" not in done.stderr, done.stderr
+    assert lines[0].startswith(ERROR_PREFIX) and "MUJOCO_GL is 'bogus'" in lines[0]
+
+
+def test_a_renderer_that_cannot_start_is_one_error(monkeypatch):
+    """MUJOCO_GL=osmesa without libOSMesa fails in PyOpenGL, and the half-built context's
+    __del__ fails again when freed: one ValueError (exit 2 in the CLI), nothing printed."""
+    import mujoco
+
+    from mjx_skills import render
+
+    class HalfBuilt:
+        def __del__(self):
+            raise AttributeError("'GLContext' object has no attribute '_context'")
+
+    class NoGL:
+        def __init__(self, model, height, width):
+            self.context = HalfBuilt()
+            raise RuntimeError("Attempt to call an undefined function OSMesaCreateContextExt")
+
+    unraisable = []
+    monkeypatch.setattr(sys, "unraisablehook", unraisable.append)
+    monkeypatch.setattr(render.mujoco, "Renderer", NoGL)
+    monkeypatch.setenv("MUJOCO_GL", "osmesa")
+    model = mujoco.MjModel.from_xml_string("<mujoco/>")
+    with pytest.raises(ValueError, match=r"MUJOCO_GL=osmesa \(RuntimeError: Attempt to call"):
+        render.open_renderer(model, 24, 32)
+    assert unraisable == []  # the second failure was not printed
+    assert sys.unraisablehook == unraisable.append  # and the hook is put back
