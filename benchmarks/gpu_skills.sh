@@ -26,13 +26,13 @@
 # GPU memory then grows on demand (no preallocation) so the jobs fit side by side; their
 # times are each other's contention, an upper bound on a run alone.
 # impl=warp needs warp-lang (~150 MB, over one call's carry): split it into pieces
-# warp.0, warp.1, ... (`split -b 36M -d -a 1 WHEEL .wp/warp.`: each beside the ~22 MB
+# warp.0, warp.1, ... (`split -b 34M -d -a 1 WHEEL .wp/warp.`: each beside the ~31 MB
 # tree stays under a call's 64 MiB) and carry one per call in
 # .wp/ to the same warm machine (`bash benchmarks/gpu_skills.sh --carry` keeps each); other
 # wheels in .wp/ (mujoco-warp, playground) are kept the same way and installed with it.
 # Needs the wheels in .wheels/ (bash ../shared/bench/gpu_wheels.sh .wheels, then rm
 # .wheels/pyopengl-* .wheels/glfw-*: only rendering uses them, here it is 3.3 MB of the carry) and
-# runs from the repo root. The tree (~29 MB) and .wheels/ (~35 MB) come to ~64 of a call's 64 MiB
+# runs from the repo root. The tree (~31 MB) and .wheels/ (~35 MB) come to ~66 of a call's 64 MiB
 # (67.1 MB): keep new committed results small (quantised PNGs, metrics rounded to 5
 # significant digits, as those committed are). The copy there has only the last landed
 # .git under this session's tree: write `git rev-parse --short HEAD > REVISION` here first
