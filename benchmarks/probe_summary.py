@@ -67,7 +67,8 @@ def stretch(rows: list[dict], first: int, last: int) -> dict:
 
 def at_each_value(rows: list[dict]) -> list[dict]:
     """Per curriculum value (task units): its iterations and training success, and for an
-    obstacle task how often training episodes and the evaluated mode touched it."""
+    obstacle task how often training episodes and the evaluated mode touched it (and, where
+    logged, training episodes by the part of the robot that touched)."""
     out = []
     for value in sorted({round(r["curriculum_value"], 3) for r in rows}):
         sel = [r for r in rows if round(r["curriculum_value"], 3) == value]
@@ -76,6 +77,8 @@ def at_each_value(rows: list[dict]) -> list[dict]:
             evals = [r["eval/touched_obstacle"] for r in sel if "eval/touched_obstacle" in r]
             entry["training_touched"] = weighted(sel, "episode/touched_obstacle", 3)
             entry["eval_mode_touched_range"] = [min(evals), max(evals)] if evals else None
+            for k in keys(sel, "episode/touched_by_"):  # which part touched (running jump)
+                entry["training_" + k.removeprefix("episode/")] = weighted(sel, k, 3)
         entry["training_success"] = weighted(sel, "success_rate", 3)
         out.append(entry)
     return out

@@ -31,6 +31,7 @@ import functools
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 from flax import struct
 
 from mjx_skills.curricula import running_jump as curriculum
@@ -88,6 +89,18 @@ TOUCH_ENDS = True
 # the pairs of assets/scene_obstacle.xml the task reads, in this order
 OBSTACLE_PAIRS = GO1.pairs_with("obstacle")  # trunk, 4 feet, 4 calves
 FOOT_FLOOR_PAIRS = tuple(f"{foot}_floor" for foot in GO1.feet)
+# Which part of the robot touched the obstacle, for the episode stats: a touch by the hind
+# legs asks for another fix (a higher take-off, legs tucked) than one by the front legs or
+# the trunk, and a 15-min GPU run's frames alone could not tell them apart. A row each of
+# OBSTACLE_PAIRS's mask (its pairs are named <robot geom>_obstacle).
+TOUCHING_PARTS = ("trunk", "front_legs", "hind_legs")
+PART_MASKS = np.array(
+    [
+        [pair.startswith(GO1.trunk_geom) for pair in OBSTACLE_PAIRS],
+        [pair.startswith(("FR_", "FL_")) for pair in OBSTACLE_PAIRS],
+        [pair.startswith(("RR_", "RL_")) for pair in OBSTACLE_PAIRS],
+    ]
+)
 
 WEIGHTS = {
     "forward_velocity": 1.0,
@@ -138,6 +151,7 @@ class Params:
 @struct.dataclass
 class Memory:
     touched: jax.Array  # any robot-obstacle contact so far (bool)
+    touched_parts: jax.Array  # [3] bool: which of TOUCHING_PARTS touched it so far
     passed: jax.Array  # the whole trunk is past the obstacle's far side (bool)
     landed: jax.Array  # a foot touched the floor after passing (bool)
     upright_steps: jax.Array  # int32, consecutive steps on the feet since landing
@@ -174,6 +188,14 @@ def obstacle_contact(robot: RobotState, p: Params) -> jax.Array:
     a robot that failed to clear it, so nothing counts until the top is above the floor."""
     touching_it = jnp.max(robot.contacts[: len(OBSTACLE_PAIRS)])
     return jnp.where(p.obstacle_height > 0.0, touching_it, 0.0)
+
+
+def obstacle_contact_by_part(robot: RobotState, p: Params) -> jax.Array:
+    """[3] bool: which of TOUCHING_PARTS touches the obstacle (as `obstacle_contact`)."""
+    touching_it = jnp.any(
+        jnp.asarray(PART_MASKS) & (robot.contacts[: len(OBSTACLE_PAIRS)] > 0.0), 1
+    )
+    return touching_it & (p.obstacle_height > 0.0)
 
 
 def obstacle_first_contact(robot: RobotState, p: Params, m: Memory) -> jax.Array:
@@ -240,6 +262,7 @@ def init_memory() -> Memory:
     no = jnp.zeros((), bool)
     return Memory(
         touched=no,
+        touched_parts=jnp.zeros(len(TOUCHING_PARTS), bool),
         passed=no,
         landed=no,
         upright_steps=jnp.zeros((), jnp.int32),
@@ -254,6 +277,7 @@ def update_memory(m: Memory, robot: RobotState, p: Params) -> Memory:
     upright = jnp.where(landed & on_feet(robot), m.upright_steps + 1, 0)
     return Memory(
         touched=m.touched | (obstacle_contact(robot, p) > 0.0),
+        touched_parts=m.touched_parts | obstacle_contact_by_part(robot, p),
         passed=passed,
         landed=landed,
         upright_steps=upright,
@@ -274,6 +298,10 @@ def episode_stats(m: Memory) -> dict[str, jax.Array]:
     return {
         "cleared": (m.passed & ~m.touched).astype(jnp.float32),
         "touched_obstacle": m.touched.astype(jnp.float32),
+        **{
+            f"touched_by_{part}": m.touched_parts[i].astype(jnp.float32)
+            for i, part in enumerate(TOUCHING_PARTS)
+        },
         "max_trunk_height": m.max_height,
     }
 

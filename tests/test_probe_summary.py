@@ -37,6 +37,10 @@ ROWS = [
     row(3, 0.1, 0.01, 0, 0.9),  # no finished episode: weighs nothing
     row(4, 0.1, 0.01, 20, 0.6, **{"eval/touched_obstacle": 1.0}),
 ]
+BY_PART = [  # row 6 is the newer log, with the touching part; row 5 an older one without
+    row(5, 0.2, 0.02, 10, 0.5),
+    row(6, 0.2, 0.02, 30, 0.5, **{"episode/touched_by_hind_legs": 0.4}),
+]
 
 
 def test_advances_name_iteration_minutes_and_height():
@@ -54,6 +58,9 @@ def test_touches_are_read_per_height():
     assert by_height[0]["training_touched"] == 0.3
     assert by_height[1]["training_touched"] == 0.6  # the empty row 3 does not count
     assert by_height[1]["eval_mode_touched_range"] == [1.0, 1.0]
+    assert "training_touched_by_hind_legs" not in by_height[1]  # not logged there
+    (part,) = probe_summary.at_each_value(BY_PART)
+    assert part["training_touched_by_hind_legs"] == 0.4  # of the rows that log it
 
 
 def test_the_return_of_a_touched_and_an_untouched_episode_is_read_off_a_line():

@@ -263,6 +263,29 @@ def test_touching_the_obstacle_is_not_a_clearance():
     assert not ok and bool(m.passed) and bool(m.touched)
 
 
+def test_the_stats_name_the_part_that_touched():
+    stats = lambda states: {  # noqa: E731
+        k: float(v) for k, v in RJ.TASK.episode_stats(play(states)[1]).items()
+    }
+    clean = stats(jump())
+    assert clean["touched_obstacle"] == 0.0
+    assert [clean[f"touched_by_{part}"] for part in RJ.TOUCHING_PARTS] == [0.0, 0.0, 0.0]
+    clipped = stats(jump(contact_at=45))  # a rear foot
+    assert clipped["touched_obstacle"] == 1.0
+    assert (clipped["touched_by_trunk"], clipped["touched_by_front_legs"]) == (0.0, 0.0)
+    assert clipped["touched_by_hind_legs"] == 1.0
+    p = RJ.TASK.params(jnp.float32(1.0))
+    by_pair = {  # each obstacle pair's touch, alone, names its part
+        name: RJ.obstacle_contact_by_part(robot(contacts=[k]), p).tolist()
+        for k, name in enumerate(RJ.OBSTACLE_PAIRS)
+    }
+    assert by_pair["trunk_obstacle"] == [True, False, False]
+    assert by_pair["FL_calf_obstacle"] == by_pair["FR_foot_obstacle"] == [False, True, False]
+    assert by_pair["RL_foot_obstacle"] == by_pair["RR_calf_obstacle"] == [False, False, True]
+    under = RJ.TASK.params(jnp.float32(0.0))  # a top under the floor: nothing touches it
+    assert not RJ.obstacle_contact_by_part(robot(contacts=[0, 3]), under).any()
+
+
 def test_landing_needs_a_second_on_the_feet():
     assert not play(jump(after=90))[0]  # 0.9 s after landing
     assert not play(jump(land_pitch=0.6))[0]  # landed nose-down, never upright
