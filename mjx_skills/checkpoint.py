@@ -208,8 +208,16 @@ def _differences(saved: dict, expected: dict, absent_as: dict | None = None) -> 
     ]
 
 
+OTHER_STRUCTURE = (
+    "its training state is shaped unlike this version's (saved by another version of "
+    "mjx-skills or of the task?)"
+)
+
+
 def _reason(e: Exception) -> str:
     text = str(e).strip()
+    if "tree structures do not match" in text:  # orbax, restoring into another pytree
+        return OTHER_STRUCTURE
     return (text.splitlines()[0] if text else type(e).__name__)[:160]
 
 
@@ -236,6 +244,7 @@ def restore_latest(
     template = jax.device_get(template)
     skipped: list[str] = []
     skipped_steps: list[int] = []
+    reasons: list[str] = []
     # the manager reads every step's metadata when built: inside the quiet block too
     with _quiet_restore(), contextlib.closing(_manager(run_dir, folder=folder)) as manager:
         for step in reversed(found):
@@ -243,7 +252,8 @@ def restore_latest(
             try:
                 meta = _read_meta(manager, step)
             except Exception as e:  # noqa: BLE001  (orbax raises many kinds on bad files)
-                skipped.append(f"{where}: unreadable ({_reason(e)})")
+                reasons.append(_reason(e))
+                skipped.append(f"{where}: unreadable ({reasons[-1]})")
                 skipped_steps.append(step)
                 continue
             mismatch = _differences(
@@ -254,12 +264,18 @@ def restore_latest(
             try:
                 state = _read_state(manager, step, template)
             except Exception as e:  # noqa: BLE001
-                skipped.append(f"{where}: unreadable ({_reason(e)})")
+                reasons.append(_reason(e))
+                skipped.append(f"{where}: unreadable ({reasons[-1]})")
                 skipped_steps.append(step)
                 continue
             return Restored(
                 state=state, meta=meta, step=step, skipped=skipped, skipped_steps=skipped_steps
             )
+    if set(reasons) == {OTHER_STRUCTURE}:  # the run is not damaged: said once, not per step
+        listed = ", ".join(map(str, sorted(skipped_steps)))
+        raise CheckpointError(
+            f"no readable checkpoint in {run_dir / folder} ({listed}): {reasons[0]}"
+        )
     raise CheckpointError("no readable checkpoint: " + "; ".join(skipped))
 
 

@@ -323,6 +323,22 @@ def test_nan_and_runaway_envs_are_reset_and_never_reach_the_gradients():
 DAMAGE = ["garbage", "truncated", "empty", "truncated-data", "zeroed-data", "deleted-data"]
 
 
+def test_a_run_saved_by_another_version_is_named_so_and_kept(tmp_path):
+    """A task whose memory gained a field (the running jump's touched_parts) makes every
+    older checkpoint of it unreadable: one reason, said once, and no checkpoint set aside."""
+    old = {"memory": {"touched": np.zeros(4, bool)}}
+    for step in (2, 4):
+        checkpoint.save(tmp_path, step, old, {"iteration": step})
+    now = {"memory": {"touched": np.zeros(4, bool), "touched_parts": np.zeros((4, 3), bool)}}
+    with pytest.raises(checkpoint.CheckpointError) as e:
+        checkpoint.restore_latest(tmp_path, now)
+    assert str(e.value) == (
+        f"no readable checkpoint in {tmp_path / 'checkpoints'} (2, 4): {checkpoint.OTHER_STRUCTURE}"
+    )
+    assert checkpoint.steps(tmp_path) == [2, 4]
+    assert checkpoint.restore_latest(tmp_path, old).step == 4  # as that version reads it
+
+
 @pytest.mark.parametrize("mode", DAMAGE)
 def test_restore_latest_skips_a_damaged_newest_checkpoint(tiny_run, tmp_path, mode):
     run_dir = _copy_run(tiny_run, tmp_path / "run")
