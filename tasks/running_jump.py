@@ -150,13 +150,17 @@ class Params:
 
 @struct.dataclass
 class Memory:
-    touched: jax.Array  # any robot-obstacle contact so far (bool)
-    touched_parts: jax.Array  # [3] bool: which of TOUCHING_PARTS touched it so far
+    touched_parts: jax.Array  # [3] bool: which of TOUCHING_PARTS touched the obstacle so far
     passed: jax.Array  # the whole trunk is past the obstacle's far side (bool)
     landed: jax.Array  # a foot touched the floor after passing (bool)
     upright_steps: jax.Array  # int32, consecutive steps on the feet since landing
     held: jax.Array  # HOLD_STEPS on the feet were reached after landing (bool)
     max_height: jax.Array  # the trunk's highest point this episode (m)
+
+    @property
+    def touched(self) -> jax.Array:
+        """Any robot-obstacle contact so far (bool)."""
+        return jnp.any(self.touched_parts)
 
 
 def guide_knots(obstacle_height: jax.Array) -> jax.Array:
@@ -261,7 +265,6 @@ def termination_penalty(robot: RobotState, p: Params) -> jax.Array:
 def init_memory() -> Memory:
     no = jnp.zeros((), bool)
     return Memory(
-        touched=no,
         touched_parts=jnp.zeros(len(TOUCHING_PARTS), bool),
         passed=no,
         landed=no,
@@ -276,7 +279,6 @@ def update_memory(m: Memory, robot: RobotState, p: Params) -> Memory:
     landed = m.landed | (passed & feet_on_floor(robot))
     upright = jnp.where(landed & on_feet(robot), m.upright_steps + 1, 0)
     return Memory(
-        touched=m.touched | (obstacle_contact(robot, p) > 0.0),
         touched_parts=m.touched_parts | obstacle_contact_by_part(robot, p),
         passed=passed,
         landed=landed,

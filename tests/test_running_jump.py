@@ -17,6 +17,7 @@ from mjx_skills.tasks import TASKS, get_task, running_jump, task_options
 DT = 0.01
 RJ = running_jump
 N_CONTACTS = len(RJ.OBSTACLE_PAIRS) + len(RJ.FOOT_FLOOR_PAIRS)
+TRUNK_TOUCHED = jnp.array([True, False, False])  # a memory's touched_parts: touched earlier
 
 
 def robot(**kw) -> RobotState:
@@ -149,7 +150,9 @@ def test_only_the_first_contact_with_the_obstacle_costs_the_touch():
     assert first(robot()) == 0.0
     for k in range(len(RJ.OBSTACLE_PAIRS)):  # trunk, any foot, any calf: 1 once
         assert first(robot(contacts=[k])) == pytest.approx(-1.0)
-    assert first(robot(contacts=[0]), touched=True) == 0.0  # later contacts: per step only
+    assert (
+        first(robot(contacts=[0]), touched_parts=TRUNK_TOUCHED) == 0.0
+    )  # later contacts: per step only
     feet_down = range(len(RJ.OBSTACLE_PAIRS), N_CONTACTS)
     assert first(robot(contacts=feet_down)) == 0.0
 
@@ -177,9 +180,11 @@ def test_the_touch_cost_is_an_option():
 def test_the_contact_cost_per_step_is_an_option():
     touch = robot(contacts=[5])  # a calf on the obstacle, after the first contact
     costly = get_task("running_jump", {"contact_cost": 30.0})
-    assert term_of(costly, touch, "obstacle_contact", touched=True) == pytest.approx(-30.0 * DT)
+    assert term_of(costly, touch, "obstacle_contact", touched_parts=TRUNK_TOUCHED) == pytest.approx(
+        -30.0 * DT
+    )
     free = get_task("running_jump", {"contact_cost": 0.0})
-    assert term_of(free, touch, "obstacle_contact", touched=True) == 0.0
+    assert term_of(free, touch, "obstacle_contact", touched_parts=TRUNK_TOUCHED) == 0.0
     assert term_of(free, touch, "obstacle_first_contact") == pytest.approx(-1.0)  # kept
     with pytest.raises(ValueError, match="contact_cost must be in"):
         get_task("running_jump", {"contact_cost": -1.0})
