@@ -150,9 +150,8 @@ def test_only_the_first_contact_with_the_obstacle_costs_the_touch():
     assert first(robot()) == 0.0
     for k in range(len(RJ.OBSTACLE_PAIRS)):  # trunk, any foot, any calf: 1 once
         assert first(robot(contacts=[k])) == pytest.approx(-1.0)
-    assert (
-        first(robot(contacts=[0]), touched_parts=TRUNK_TOUCHED) == 0.0
-    )  # later contacts: per step only
+    # later contacts: per step only
+    assert first(robot(contacts=[0]), touched_parts=TRUNK_TOUCHED) == 0.0
     feet_down = range(len(RJ.OBSTACLE_PAIRS), N_CONTACTS)
     assert first(robot(contacts=feet_down)) == 0.0
 
