@@ -186,20 +186,18 @@ def trajectory_deviation_l2(robot: RobotState, p: Params) -> jax.Array:
     return jnp.square(robot.trunk_pos[2] - guide_height(p.obstacle_height, robot.trunk_pos[0]))
 
 
-def obstacle_contact(robot: RobotState, p: Params) -> jax.Array:
-    """1 while any robot geom touches the obstacle. A top below the floor is under it:
-    what touches it there is a foot sunk into the soft floor (1.4-2.3 cm at times), not
-    a robot that failed to clear it, so nothing counts until the top is above the floor."""
-    touching_it = jnp.max(robot.contacts[: len(OBSTACLE_PAIRS)])
-    return jnp.where(p.obstacle_height > 0.0, touching_it, 0.0)
-
-
 def obstacle_contact_by_part(robot: RobotState, p: Params) -> jax.Array:
-    """[3] bool: which of TOUCHING_PARTS touches the obstacle (as `obstacle_contact`)."""
-    touching_it = jnp.any(
-        jnp.asarray(PART_MASKS) & (robot.contacts[: len(OBSTACLE_PAIRS)] > 0.0), 1
-    )
-    return touching_it & (p.obstacle_height > 0.0)
+    """[3] bool: which of TOUCHING_PARTS touches the obstacle. A top below the floor is
+    under it: what touches it there is a foot sunk into the soft floor (1.4-2.3 cm at
+    times), not a robot that failed to clear it, so nothing counts until the top is above
+    the floor."""
+    pairs = robot.contacts[: len(OBSTACLE_PAIRS)] > 0.0
+    return jnp.any(jnp.asarray(PART_MASKS) & pairs, 1) & (p.obstacle_height > 0.0)
+
+
+def obstacle_contact(robot: RobotState, p: Params) -> jax.Array:
+    """1 while any robot geom touches the obstacle (the parts cover every pair)."""
+    return jnp.any(obstacle_contact_by_part(robot, p)).astype(jnp.float32)
 
 
 def obstacle_first_contact(robot: RobotState, p: Params, m: Memory) -> jax.Array:

@@ -286,6 +286,7 @@ def test_the_stats_name_the_part_that_touched():
     assert by_pair["trunk_obstacle"] == [True, False, False]
     assert by_pair["FL_calf_obstacle"] == by_pair["FR_foot_obstacle"] == [False, True, False]
     assert by_pair["RL_foot_obstacle"] == by_pair["RR_calf_obstacle"] == [False, False, True]
+    assert RJ.PART_MASKS.sum(0).tolist() == [1] * len(RJ.OBSTACLE_PAIRS)  # each pair one part
     under = RJ.TASK.params(jnp.float32(0.0))  # a top under the floor: nothing touches it
     assert not RJ.obstacle_contact_by_part(robot(contacts=[0, 3]), under).any()
 
