@@ -130,7 +130,8 @@ def build_parser() -> argparse.ArgumentParser:
         "--max-action-std",
         type=_finite_float,
         dest="max_action_std",
-        help="cap on the exploration noise's std per action (default: uncapped)",
+        help="cap on the exploration noise's std per action (default: the task's, in "
+        "`mjx-skills tasks`, else uncapped; 100 lifts a task's)",
     )
     t.add_argument(
         "--max-action-std-from-mu",

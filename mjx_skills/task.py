@@ -70,6 +70,10 @@ class Task:
     # rad of joint-target offset per unit of action (EnvConfig.action_scale overrides it):
     # how far from the home pose the policy can reach, which bounds how hard it can push
     action_scale: float = 0.5
+    # (cap, from mu): the cap on the exploration noise's std that training uses for this
+    # task where the run sets none (PPOConfig.max_action_std, max_action_std_from_mu);
+    # None leaves it uncapped
+    action_std_cap: tuple[float, float] | None = None
     robot: RobotSpec = GO1  # GO1_PLANAR for the 2-D tasks (its scene includes go1_planar.xml)
     # (robot, params) -> the cost of an episode that `terminated` ends at this step; a task
     # whose endings cost differently by cause (a running jump's touch against a fall) gives
@@ -90,6 +94,7 @@ class Task:
             "curriculum_window": c.window,
             "curriculum_metrics": list(curriculum_metrics(self)),
             "action_scale": self.action_scale,
+            "action_std_cap": list(self.action_std_cap) if self.action_std_cap else None,
         }
 
 

@@ -270,6 +270,10 @@ def test_tasks_json(capsys):
         [],
     )
     assert by_name["backflip"]["action_scale"] == 0.8
+    assert (by_name["running_jump"]["action_std_cap"], by_name["backflip"]["action_std_cap"]) == (
+        [0.3, 0.12],
+        None,
+    )
     # the flips decide per iteration, the environment-driven tasks on num_envs episodes
     assert by_name["backflip"]["curriculum_window"] == by_name["barrel_roll"]["curriculum_window"]
     assert by_name["backflip"]["curriculum_window"] == 0.0

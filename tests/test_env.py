@@ -318,6 +318,21 @@ def test_a_run_config_writes_in_the_tasks_action_scale():
     assert with_task_defaults(chosen).env.action_scale == 0.3
 
 
+def test_a_run_config_writes_in_the_tasks_noise_cap_unless_the_run_sets_one():
+    """The running jump caps its noise at 0.3 from mu 0.12; a run's own cap, or a start
+    given alone (which validation then refuses), is left as the run said."""
+    from mjx_skills.config import PRESETS, override, with_task_defaults
+
+    def cap(**fields):
+        ppo = with_task_defaults(override(PRESETS["tiny"], **fields)).ppo
+        return ppo.max_action_std, ppo.max_action_std_from_mu
+
+    assert cap(task="running_jump") == (0.3, 0.12)
+    assert cap(task="locomotion") == (None, 0.0)
+    assert cap(task="running_jump", **{"ppo.max_action_std": 100.0}) == (100.0, 0.0)
+    assert cap(task="running_jump", **{"ppo.max_action_std_from_mu": 0.5}) == (None, 0.5)
+
+
 # --- divergence, time-out, mu bookkeeping -------------------------------------------------
 
 

@@ -311,6 +311,7 @@ def test_task_summary():
         "curriculum_window": 1.0,
         "curriculum_metrics": ["return", "success"],
         "action_scale": 0.5,
+        "action_std_cap": None,
     }
     assert isinstance(s["description"], str) and s["description"]
     assert task.curriculum.value(0.0) == pytest.approx(0.5)
