@@ -32,11 +32,14 @@
 # wheels in .wp/ (mujoco-warp, playground) are kept the same way and installed with it.
 # Needs the wheels in .wheels/ (bash ../shared/bench/gpu_wheels.sh .wheels, then rm
 # .wheels/pyopengl-* .wheels/glfw-*: only rendering uses them, here it is 3.3 MB of the carry) and
-# runs from the repo root. The tree (~31 MB) and .wheels/ (~35 MB) come to ~66 of a call's 64 MiB
-# (67.1 MB): keep new committed results small (quantised PNGs, metrics rounded to 5
-# significant digits, as those committed are). The copy there has only the last landed
-# .git under this session's tree: write `git rev-parse --short HEAD > REVISION` here first
-# and carry it with .wheels, so skills.json names the commit it measured
+# runs from the repo root. The tree (~31.5 MB) and .wheels/ (~35.4 MB) come to 66.9 of a call's
+# 64 MiB (67.1 MB), so carry them packed: `bash benchmarks/gpu_skills.sh --pack` (here) writes
+# .wheels/site.tar.xz (17.1 MB), and a call carries [".wheels/site.tar.xz", "REVISION"],
+# which leaves ~18 MB beside the tree. Keep new committed results small all the same
+# (quantised PNGs, metrics rounded to 5 significant digits, as those committed are). The
+# copy there has only the last landed .git under this session's tree: write `git rev-parse
+# --short HEAD > REVISION` here first and carry it with the wheels, so skills.json names
+# the commit it measured
 # (MJX_SKILLS_REVISION, below).
 set -euo pipefail
 repo=$(pwd)
@@ -51,7 +54,12 @@ install() {
   mkdir -p "$dir/results"
   [ -f benchmarks/results/skills.json ] && cp benchmarks/results/skills.json "$dir/results/"
   [ -f /tmp/site/.installed ] && return 0  # an earlier job on this machine installed it
-  python3 -m pip install -q --upgrade --no-index --no-deps --no-compile --target /tmp/site .wheels/*.whl
+  if [ -f .wheels/site.tar.xz ]; then  # the wheels unpacked and packed again (--pack)
+    python3 -c 'import sys, tarfile; tarfile.open(sys.argv[1]).extractall(sys.argv[2], filter="tar")' \
+      .wheels/site.tar.xz /tmp/site  # Python's lzma: no xz binary needed there
+  else
+    python3 -m pip install -q --upgrade --no-index --no-deps --no-compile --target /tmp/site .wheels/*.whl
+  fi
   python3 -m pip install -q --upgrade --no-index --no-deps --no-build-isolation --target /tmp/site .
   nvidia-smi --query-gpu=name,memory.total --format=csv,noheader
   touch /tmp/site/.installed
@@ -132,6 +140,17 @@ all_done() {  # every started job's log ends with DONE
   for l in "$jobs"/*/log; do grep -q '^DONE' "$l" || return 1; done
 }
 
+pack() {  # here, not there: .wheels/*.whl unpacked as an install lays them out (none has a
+  # .data dir or a script to generate), in one xz tar: 17.1 MB against the wheels' 35.4
+  local tmp
+  tmp=$(mktemp -d)
+  for w in .wheels/*.whl; do unzip -q -o "$w" -d "$tmp"; done  # keeps the files' modes
+  tar -C "$tmp" -cf - . | xz -9e -T0 >.wheels/site.tar.xz
+  rm -rf "$tmp"
+  ls -la .wheels/site.tar.xz
+}
+
+[ "${1:-}" = --pack ] && { pack; exit 0; }
 keep_pieces >/dev/null
 case "${1:-}" in
   --carry)  # keep this call's .wp/ pieces (installed once the project is); say how the
