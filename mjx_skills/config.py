@@ -209,17 +209,13 @@ PRESETS["flip"] = dataclasses.replace(
 
 
 def with_task_defaults(config: TrainConfig) -> TrainConfig:
-    """The config with the task's own defaults written in (its reach, `EnvConfig.for_task`,
-    and its noise cap where the run sets neither the cap nor where it starts), so a saved
-    run keeps what it trained with after the task's defaults change."""
+    """The config with the task's own defaults written in (its reach, `EnvConfig.for_task`;
+    its noise cap, `PPOConfig.for_task`), so a saved run keeps what it trained with after
+    the task's defaults change."""
     from mjx_skills.tasks import get_task
 
     task = get_task(config.task, dict(config.task_options))
-    ppo = config.ppo
-    if task.action_std_cap and ppo.max_action_std is None and ppo.max_action_std_from_mu == 0:
-        cap, from_mu = task.action_std_cap
-        ppo = dataclasses.replace(ppo, max_action_std=cap, max_action_std_from_mu=from_mu)
-    return dataclasses.replace(config, env=config.env.for_task(task), ppo=ppo)
+    return dataclasses.replace(config, env=config.env.for_task(task), ppo=config.ppo.for_task(task))
 
 
 def flatten(d: dict, prefix: str = "") -> dict[str, Any]:

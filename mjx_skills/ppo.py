@@ -31,6 +31,7 @@ from mjx_skills.brax_parts import networks as ppo_networks
 from mjx_skills.brax_parts import types as brax_types
 from mjx_skills.curricula import threshold
 from mjx_skills.env import Env, EnvState, StepOutput
+from mjx_skills.task import Task
 
 AXIS = "d"  # the mesh axis envs are split along
 NETWORKS = {"small": (128, 128), "large": (256, 256)}
@@ -133,6 +134,16 @@ class PPOConfig:
     @property
     def env_steps_per_iteration(self) -> int:
         return self.num_envs * self.unroll_length
+
+    def for_task(self, task: Task) -> PPOConfig:
+        """This config with the task's noise cap (`Task.action_std_cap`) written in where
+        it sets neither the cap nor where it starts: the one place that rule lives."""
+        if task.action_std_cap is None or self.max_action_std is not None:
+            return self
+        if self.max_action_std_from_mu != 0.0:  # a start alone: validate refuses it
+            return self
+        cap, from_mu = task.action_std_cap
+        return dataclasses.replace(self, max_action_std=cap, max_action_std_from_mu=from_mu)
 
     def validate(self, num_devices: int = 1) -> None:
         for name, most in LIMITS.items():
