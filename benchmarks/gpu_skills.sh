@@ -7,8 +7,9 @@
 # (benchmarks/throughput.py; results/throughput.json) and then MuJoCo Playground's Go1
 # joystick as the peer (../shared/bench/anchor_go1.py, outside the checkout: copy it to
 # .bench/ and carry that; it runs where the playground wheel is installed: carry that in .wp/
-# with `--carry` while the perf job runs, as it does not fit beside .wheels in one call;
-# results/anchor_go1.json). With `breakdown` first, time each phase of a PPO iteration
+# with lxml, etils and tqdm, 13.5 MB, in the same call beside the packed wheels (--pack,
+# below), or with `--carry` while the perf job runs; results/anchor_go1.json). With
+# `breakdown` first, time each phase of a PPO iteration
 # instead (benchmarks/breakdown.py; results/breakdown.json).
 #
 # One call:   bash benchmarks/gpu_skills.sh TASK[=MINUTES]... [skills.py flags]
