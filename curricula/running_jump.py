@@ -15,3 +15,8 @@ START_HEIGHT = -0.05  # m: the top 5 cm below the floor, out of reach of the fee
 def obstacle_height(mu: jax.Array, target: float = 0.40) -> jax.Array:
     """Height of the obstacle's top above the floor (m) at curriculum value mu."""
     return START_HEIGHT + mu * (target - START_HEIGHT)
+
+
+def mu_at_floor(target: float = 0.40) -> float:
+    """The curriculum value at which the obstacle's top reaches the floor."""
+    return -START_HEIGHT / (target - START_HEIGHT)

@@ -138,9 +138,8 @@ class PPOConfig:
     def for_task(self, task: Task) -> PPOConfig:
         """This config with the task's noise cap (`Task.action_std_cap`) written in where
         it sets neither the cap nor where it starts: the one place that rule lives."""
-        if task.action_std_cap is None or self.max_action_std is not None:
-            return self
-        if self.max_action_std_from_mu != 0.0:  # a start alone: validate refuses it
+        chosen = self.max_action_std is not None or self.max_action_std_from_mu != 0.0
+        if task.action_std_cap is None or chosen:  # a start given alone: validate refuses it
             return self
         cap, from_mu = task.action_std_cap
         return dataclasses.replace(self, max_action_std=cap, max_action_std_from_mu=from_mu)

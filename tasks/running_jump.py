@@ -28,6 +28,7 @@ its feet and stays on them (upright, trunk clear of the ground) for 1 s.
 from __future__ import annotations
 
 import functools
+import math
 
 import jax
 import jax.numpy as jnp
@@ -137,8 +138,9 @@ WEIGHTS = {
 # clears the next with the same motion, scaled slightly.
 THRESHOLD = 5.5
 STEP = 0.02
-# The exploration noise's std is capped at 0.3 once the obstacle's top is above the floor
-# (mu 0.12, 4 mm; below it the noise is brax's own, std ~0.7-0.85). In a 15-min H100 run
+# The exploration noise's std is capped at 0.3 from the first curriculum step that puts the
+# obstacle's top above the floor (`cap_from_mu`: mu 0.12, 4 mm, at the default 0.40 m;
+# below it the noise is brax's own, std ~0.7-0.85). In a 15-min H100 run
 # (5a6ef46, seed 0) uncapped, the mode's evaluations at the current height averaged 3.5 %
 # success above 0.1 m and 0.3 % above 0.2 m, while ~90 % of the sampled episodes cleared
 # the obstacle and few stayed upright after it (training success 0.09-0.28). Capped, in
@@ -146,7 +148,14 @@ STEP = 0.02
 # last height, 0.274 m, 89 % of 1000 sampled episodes succeeded (skills.json running_jump;
 # frames looked at: a jump over the 0.274 m hurdle, landed, running on). The curriculum
 # judges sampled episodes and success is judged on the mode: the cap keeps them close.
-ACTION_STD_CAP = (0.3, 0.12)
+ACTION_STD_CAP = 0.3
+
+
+def cap_from_mu(obstacle_height: float) -> float:
+    """The first mu on the curriculum's STEP grid whose obstacle top is at or above the
+    floor: where ACTION_STD_CAP starts."""
+    return round(math.ceil(curriculum.mu_at_floor(obstacle_height) / STEP) * STEP, 6)
+
 
 GUIDE = ClampedSpline.through(KNOTS_X)
 
@@ -374,7 +383,7 @@ def make(
         episode_stats=episode_stats,
         contact_pairs=OBSTACLE_PAIRS + FOOT_FLOOR_PAIRS,
         place_mocap=place_obstacle,
-        action_std_cap=ACTION_STD_CAP,
+        action_std_cap=(ACTION_STD_CAP, cap_from_mu(obstacle_height)),
     )
 
 
