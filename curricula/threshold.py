@@ -27,10 +27,11 @@ had fallen to no obstacle at all (benchmarks/results/NOTES.md). A patient retrea
 (`RetreatState`, set up by `init`) steps down only after `patience` failing windows in a
 row, and never more than `depth` steps below the highest mu reached.
 
-What the rule averages is the return unless a run names another per-episode quantity
-(`TrainConfig.curriculum_metric`: the success, or a task's episode stat such as the wall
-backflip's landed_flip, summed by `ppo.judged_sum`); `return_sum` and R_bar below are
-then that quantity's sum and threshold.
+What the rule averages is the return unless the task or a run names another per-episode
+quantity (`CurriculumSpec.judged`, `TrainConfig.curriculum_metric`: the success, which the
+running jump judges since a clean jump's return falls as the obstacle grows, or a task's
+episode stat such as the wall backflip's landed_flip, summed by `ppo.judged_sum`);
+`return_sum` and R_bar below are then that quantity's sum and threshold.
 """
 
 from __future__ import annotations

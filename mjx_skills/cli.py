@@ -154,15 +154,16 @@ def build_parser() -> argparse.ArgumentParser:
         type=_finite_float,
         dest="curriculum_threshold",
         metavar="R_BAR",
-        help="window mean (of the return, or of --curriculum-metric) that advances mu "
-        "(default: the task's R_bar)",
+        help="window mean of what the rule judges (the task's metric, or --curriculum-metric) "
+        "that advances mu (default: the task's R_bar; `mjx-skills tasks` lists both)",
     )
     t.add_argument(
         "--curriculum-metric",
         dest="curriculum_metric",
         metavar="NAME",
-        help="what the threshold rule judges: return (default), success or one of the "
-        "task's episode stats, e.g. landed_flip (then give --curriculum-threshold)",
+        help="what the threshold rule judges: return, success or one of the task's "
+        "episode stats, e.g. landed_flip (default: the task's; another needs "
+        "--curriculum-threshold)",
     )
     t.add_argument(
         "--curriculum-step",
@@ -330,6 +331,11 @@ def cmd_tasks(args) -> int:
     else:
         for s in summaries:
             print(f"{s['name']:<14} {s['description']}\n{'':<14} curriculum: {s['curriculum']}")
+            rule = f"mu += {s['step']:g} when a window's mean {s['curriculum_metric']} passes "
+            rule += f"{s['curriculum_threshold']:g}"
+            if s["curriculum_metric"] != "return":
+                rule += f" (the return's R_bar: {s['threshold']:g})"
+            print(f"{'':<14} {rule}")
             if s["options"]:
                 opts = ", ".join(f"{k}={v:g}" for k, v in s["options"].items())
                 print(f"{'':<14} options (--task-option): {opts}")

@@ -14,7 +14,7 @@ from typing import Any
 
 from mjx_skills.env import EnvConfig
 from mjx_skills.ppo import PPOConfig
-from mjx_skills.task import curriculum_metrics
+from mjx_skills.task import Task, curriculum_metrics
 
 MAX_CURRICULUM_WINDOW = 100.0  # episodes per env per decision
 MAX_RETREAT_WINDOWS = 1000  # a patient retreat's patience and depth (windows, steps)
@@ -55,13 +55,14 @@ class TrainConfig:
     # curriculum undone (curricula/threshold.py)
     curriculum_retreat_patience: int | None = None
     curriculum_retreat_depth: int | None = None
-    # what the rule judges (the paper: "return", the episodic return): "success" or one of
-    # the task's episode stats (e.g. the wall backflip's landed_flip) judges the window's
-    # mean of that instead, against a threshold in its units (curriculum_threshold, then
-    # required). A rule on the return advances past a skill whose failures got cheap: a
+    # what the rule judges (None: the task's, `CurriculumSpec.judged`; the paper's is
+    # "return", the episodic return): "success" or one of the task's episode stats (e.g.
+    # the wall backflip's landed_flip) judges the window's mean of that instead, against a
+    # threshold in its units (curriculum_threshold, then required unless the task has one
+    # for it). A rule on the return advances past a skill whose failures got cheap: a
     # wall backflip's fall costing 4 let mu climb the wall while its landings fell from
     # ~30 % to 6-9 % (benchmarks/results/skills_cpu_probes.json)
-    curriculum_metric: str = "return"
+    curriculum_metric: str | None = None
     ppo: PPOConfig = PPOConfig()
     env: EnvConfig = EnvConfig()
 
@@ -69,13 +70,32 @@ class TrainConfig:
     def iterations(self) -> int:
         return max(1, math.ceil(self.total_steps / self.ppo.env_steps_per_iteration))
 
+    def judged_metric(self) -> str:
+        """What the threshold rule judges: the config's metric, or the task's."""
+        from mjx_skills.tasks import get_task
+
+        if self.curriculum_metric is not None:
+            return self.curriculum_metric
+        return get_task(self.task, dict(self.task_options)).curriculum.metric
+
     def curriculum_r_bar(self) -> float:
-        """The threshold rule's R_bar: the config's, or the task's."""
+        """The threshold rule's R_bar, in the judged metric's units: the config's, or the
+        task's for that metric (its R_bar for the return, as runs saved before a task
+        judged another metric by default name it)."""
         from mjx_skills.tasks import get_task
 
         if self.curriculum_threshold is not None:
             return self.curriculum_threshold
-        return get_task(self.task, dict(self.task_options)).curriculum.threshold
+        spec = get_task(self.task, dict(self.task_options)).curriculum
+        metric = self.judged_metric()
+        r_bar = spec.threshold_for(metric)
+        if r_bar is None:
+            known = " and ".join(dict.fromkeys(("return", spec.metric)))  # each has one
+            raise ValueError(
+                f"curriculum metric {metric} needs a curriculum threshold in its units "
+                f"(the task's are for the {known})"
+            )
+        return r_bar
 
     def curriculum_min_episodes(self) -> float:
         """Finished episodes (all devices) that each curriculum decision pools: the
@@ -122,7 +142,7 @@ class TrainConfig:
         if retreat is not None:
             r_bar = self.curriculum_r_bar()
             if not (math.isfinite(retreat) and retreat < r_bar):
-                judged = "" if self.curriculum_metric == "return" else f" {self.curriculum_metric}"
+                judged = "" if self.judged_metric() == "return" else f" {self.judged_metric()}"
                 raise ValueError(
                     f"curriculum retreat must be finite and below R_bar ({r_bar:g}{judged}), "
                     f"got {retreat}"
@@ -141,16 +161,15 @@ class TrainConfig:
         self.env.validate()
 
     def _validate_metric(self, metrics: tuple[str, ...]) -> None:
-        if self.curriculum_metric not in metrics:
+        metric = self.judged_metric()
+        if metric not in metrics:
             raise ValueError(
                 f"curriculum metric must be one of {', '.join(metrics)} for {self.task}, "
-                f"got {self.curriculum_metric!r}"
+                f"got {metric!r}"
             )
-        if self.curriculum_metric != "return" and self.curriculum_threshold is None:
-            raise ValueError(
-                f"curriculum metric {self.curriculum_metric} needs a curriculum threshold in "
-                "its units (the task's R_bar is a return)"
-            )
+        r_bar = self.curriculum_r_bar()  # a metric the task has none for needs its own
+        if metric == "success" and not 0.0 <= r_bar < 1.0:  # a rate passes it only above
+            raise ValueError(f"a threshold on the success rate must be in [0, 1), got {r_bar:g}")
 
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
@@ -215,7 +234,26 @@ def with_task_defaults(config: TrainConfig) -> TrainConfig:
     from mjx_skills.tasks import get_task
 
     task = get_task(config.task, dict(config.task_options))
-    return dataclasses.replace(config, env=config.env.for_task(task), ppo=config.ppo.for_task(task))
+    return dataclasses.replace(
+        _with_task_judging(config, task),
+        env=config.env.for_task(task),
+        ppo=config.ppo.for_task(task),
+    )
+
+
+def _with_task_judging(config: TrainConfig, task: Task) -> TrainConfig:
+    """The task's curriculum metric written in where the run names none, with the task's
+    threshold for it where the run gives none (a threshold given alone is in the task's
+    metric's units). A run that names a metric keeps its threshold, or its lack of one: a
+    run saved before its task judged another metric by default names the return and
+    resumes on the task's R_bar, never on the new metric against that R_bar."""
+    if config.curriculum_metric is not None:
+        return config
+    spec = task.curriculum
+    threshold = config.curriculum_threshold
+    if threshold is None:
+        threshold = spec.threshold_for(spec.metric)
+    return override(config, curriculum_metric=spec.metric, curriculum_threshold=threshold)
 
 
 def flatten(d: dict, prefix: str = "") -> dict[str, Any]:

@@ -36,6 +36,7 @@ that differ only in the seed tell a setting's effect from one stream's luck.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import pathlib
 
@@ -138,7 +139,13 @@ def forked_config(config: TrainConfig, options: dict, settings: dict, **fields) 
     if not all(name.startswith(("ppo.", "env.")) for name in settings):
         raise ValueError(f"--set takes ppo.* and env.* fields, got {', '.join(settings)}")
     new_options = tuple(sorted((dict(config.task_options) | options).items()))
-    return override(config, task_options=new_options, **fields, **settings)
+    new = override(config, task_options=new_options, **fields, **settings)
+    metric, r_bar = fields.get("curriculum_metric"), fields.get("curriculum_threshold")
+    if metric not in (None, config.curriculum_metric) and r_bar is None:
+        # the source's threshold judged another quantity: the new metric's own is needed
+        # (the task's, where it is the task's metric; validation asks for one otherwise)
+        new = dataclasses.replace(new, curriculum_threshold=None)
+    return new
 
 
 def _reseeded(state: ppo.TrainState, seed: int, step: int) -> ppo.TrainState:

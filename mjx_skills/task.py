@@ -31,14 +31,30 @@ class CurriculumSpec:
     kind: str  # "task-driven" (mu changes the reward) or "environment-driven" (the world)
     quantity: str  # what mu sets, e.g. "target speed"
     unit: str  # unit of `value`, e.g. "m/s"
-    threshold: float  # R_bar: mean episodic return that earns an advance
+    threshold: float  # R_bar: the mean episodic return that earns an advance (the paper's)
     step: float  # how much mu grows per advance
     value: Callable[[jax.Array], jax.Array]  # mu -> the quantity, in `unit`
     # finished episodes the rule pools per decision, in units of num_envs (1: about one per
     # env; 0: each iteration's; see curricula/threshold.py)
     window: float = 1.0
+    # what the rule judges by default, and against what, where not the return: e.g.
+    # ("success", 0.85) for a task whose clean episodes earn less as mu grows, so that no
+    # one return marks the same mastery at every height (tasks/running_jump.py). The return
+    # keeps its R_bar (`threshold`) for a run that asks for the paper's rule
+    judged: tuple[str, float] | None = None
     # other quantities mu sets, logged beside it: {"name_unit": mu -> value}
     also: Mapping[str, Callable[[jax.Array], jax.Array]] = dataclasses.field(default_factory=dict)
+
+    @property
+    def metric(self) -> str:
+        """What the rule judges unless a run names another."""
+        return self.judged[0] if self.judged else "return"
+
+    def threshold_for(self, metric: str) -> float | None:
+        """The task's threshold for judging `metric` (None: it has none)."""
+        if metric == "return":
+            return self.threshold
+        return self.judged[1] if self.judged and metric == self.judged[0] else None
 
 
 @dataclasses.dataclass(frozen=True)
@@ -90,6 +106,8 @@ class Task:
             "scene": self.scene,
             "episode_length": self.episode_length,
             "threshold": c.threshold,
+            "curriculum_metric": c.metric,
+            "curriculum_threshold": c.threshold_for(c.metric),
             "step": c.step,
             "curriculum_window": c.window,
             "curriculum_metrics": list(curriculum_metrics(self)),

@@ -125,18 +125,29 @@ WEIGHTS = {
     # tasks/rotation.py).
     "upright_after_passing": 1.0,
 }
-# R_bar: running the 3 s near the 3 m/s cap earns up to ~9 of forward reward; a clean
-# jump at ~2 m/s earns ~6 net of torque and deviation, and a level landing adds up to
-# ~1.8. The rule pools num_envs episodes, falls included (curricula/threshold.py). A
-# 15-min H200 run pooled at 5.5 (fe1c145) reached 0.274 m with 50-64 % of its episodes
-# succeeding, then collapsed to standing still: the pooled rule did not prevent it, so the
-# collapse is not (only) the curriculum outrunning the policy (skills.json). With
-# touch_ends a touched episode keeps ~0.2 and an untouched one ~6.25 (a CPU probe's fit,
-# skills_cpu_probes.json), so 5.5 is passed at ~12 % touched episodes or fewer: about the
-# 90 % target's rate, asked at every height (untested on a GPU). The step of
-# 0.02 raises the obstacle 9 mm (0.45 m over 50 advances): a policy that clears one height
-# clears the next with the same motion, scaled slightly.
-THRESHOLD = 5.5
+# R_bar: the rule judges the success rate (JUDGED), not the paper's return, because a clean
+# jump earns less the higher the obstacle. In a 15-min H100 run alone (a5f4e10, seed 0,
+# return against 5.5) an episode that cleared untouched returned ~7.4 over 0.1-0.2 m,
+# ~6.6 at 0.27 m and 5.2-5.7 at 0.36 m (it runs slower into a higher jump and strays
+# further from the guide); a touched one ends with ~0.1. So 5.5 asked ~83 % untouched
+# episodes at 0.27 m and more than all of them at 0.364 m, where mu stopped for the last
+# 842 iterations (4.2 min) with 88 % of the training episodes succeeding, its window return
+# at most 5.31, while its best checkpoint, from that height, succeeded in 79 % of 1000
+# episodes over 0.40 m (skills.json running_jump). The windows that passed 5.5 had 81-94 %
+# success below 0.3 m and 91-94 % above it, the stricter there for the lower return. At
+# 0.85 the sampled episodes of a window (num_envs of them) must succeed that often at every
+# height; on that run's episodes at 0.364 m, 33 of 56 windows would have passed, the first
+# after 5, and above 0.3 m each step ~3 windows sooner (untested on a GPU).
+# With no obstacle yet (mu 0), success is running past its place and staying up 1 s: in
+# that run windows reached 0.85 by iteration ~150, the return's 5.5 at 210.
+# Earlier runs on the return: with touch_ends off the pooled rule at 5.5 advanced while
+# 50-64 % succeeded and the policy collapsed at 0.274 m (fe1c145); on one iteration's
+# episodes it advanced on survivors alone (curricula/threshold.py).
+# The step of 0.02 raises the obstacle 9 mm (0.45 m over 50 advances): a policy that clears
+# one height clears the next with the same motion, scaled slightly.
+JUDGED = "success"
+JUDGED_THRESHOLD = 0.85
+THRESHOLD = 5.5  # the return's R_bar, for a run that asks for the paper's rule
 STEP = 0.02
 # The exploration noise's std is capped at 0.3 from the first curriculum step that puts the
 # obstacle's top above the floor (`cap_from_mu`: mu 0.12, 4 mm, at the default 0.40 m;
@@ -370,6 +381,7 @@ def make(
             unit="m",
             threshold=THRESHOLD,
             step=STEP,
+            judged=(JUDGED, JUDGED_THRESHOLD),
             value=lambda mu: curriculum.obstacle_height(mu, obstacle_height),
         ),
         params=params,

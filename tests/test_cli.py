@@ -81,17 +81,32 @@ def tiny_run_dir(path, **fields):
         (["locomotion", "--curriculum-window", "-1"], "curriculum window must be in [0, 100]"),
         (["locomotion", "--curriculum-window", "nan"], "--curriculum-window"),
         (
-            ["running_jump", "--curriculum-retreat", "6"],
-            "retreat must be finite and below R_bar (5.5)",
+            ["running_jump", "--curriculum-retreat", "0.9"],
+            "retreat must be finite and below R_bar (0.85 success)",
+        ),
+        (
+            ["running_jump", "--curriculum-threshold", "5.5"],
+            "a threshold on the success rate must be in [0, 1), got 5.5",
+        ),
+        (
+            ["running_jump", "--curriculum-metric", "cleared"],
+            "curriculum metric cleared needs a curriculum threshold in its units "
+            "(the task's are for the return and success)",
         ),
         (["locomotion", "--curriculum-retreat", "nan"], "--curriculum-retreat"),
         (["running_jump", "--curriculum-retreat-patience", "3"], "needs a curriculum retreat"),
         (
-            ["running_jump", "--curriculum-retreat", "3", "--curriculum-retreat-depth", "0"],
+            ["running_jump", "--curriculum-retreat", "0.5", "--curriculum-retreat-depth", "0"],
             "--curriculum-retreat-depth",
         ),
         (
-            ["running_jump", "--curriculum-retreat", "3", "--curriculum-retreat-patience", "1001"],
+            [
+                "running_jump",
+                "--curriculum-retreat",
+                "0.5",
+                "--curriculum-retreat-patience",
+                "1001",
+            ],
             "patience must be in 1..1000",
         ),
         (["backflip", "--entropy-cost-final", "-1"], "entropy_cost_final must be in [0, 1]"),
@@ -301,9 +316,9 @@ def test_entropy_flags_reach_the_config():
 
 
 def test_curriculum_metric_reaches_the_config():
-    """`--curriculum-metric` names what the threshold rule judges; the return unless set."""
+    """`--curriculum-metric` names what the threshold rule judges; the task's unless set."""
     parse = functools.partial(train_config, "wall_backflip")
-    assert parse().curriculum_metric == "return"
+    assert parse().curriculum_metric is None
     gated = parse("--curriculum-metric", "landed_flip", "--curriculum-threshold", "0.25")
     assert (gated.curriculum_metric, gated.curriculum_threshold) == ("landed_flip", 0.25)
 

@@ -333,6 +333,37 @@ def test_a_run_config_writes_in_the_tasks_noise_cap_unless_the_run_sets_one():
     assert cap(task="running_jump", **{"ppo.max_action_std_from_mu": 0.5}) == (None, 0.5)
 
 
+def test_a_run_config_writes_in_the_tasks_curriculum_metric_unless_the_run_names_one():
+    """The running jump's rule judges the success rate against 0.85, the others' the
+    return; a threshold given alone is in the task's metric's units. A run that names the
+    return gets the task's R_bar for it (5.5): runs saved before the running jump judged
+    success name the return and resume on it, never on the success rate against 5.5."""
+    from mjx_skills.config import PRESETS, override, with_task_defaults
+    from mjx_skills.fork import forked_config
+
+    def judging(**fields):
+        config = with_task_defaults(override(PRESETS["tiny"], **fields))
+        config.validate()
+        return config.curriculum_metric, config.curriculum_threshold, config.curriculum_r_bar()
+
+    assert judging(task="running_jump") == ("success", 0.85, 0.85)
+    assert judging(task="backflip") == ("return", 4.5, 4.5)
+    assert judging(task="running_jump", curriculum_threshold=0.9) == ("success", 0.9, 0.9)
+    # as runs were saved before: the return named, no threshold (the task's R_bar)
+    assert judging(task="running_jump", curriculum_metric="return") == ("return", None, 5.5)
+    assert judging(task="backflip", curriculum_metric="return") == ("return", None, 4.5)
+    with pytest.raises(ValueError, match="needs a curriculum threshold"):
+        judging(task="running_jump", curriculum_metric="cleared")
+    with pytest.raises(ValueError, match=r"success rate must be in \[0, 1\), got 5.5"):
+        judging(task="running_jump", curriculum_threshold=5.5)
+    # a fork onto another metric drops the source's threshold, which judged the old one
+    gated = with_task_defaults(override(PRESETS["tiny"], task="running_jump"))
+    paper = forked_config(gated, {}, {}, curriculum_metric="return")
+    assert (paper.curriculum_metric, paper.curriculum_r_bar()) == ("return", 5.5)
+    with pytest.raises(ValueError, match="needs a curriculum threshold"):
+        forked_config(gated, {}, {}, curriculum_metric="cleared").validate()
+
+
 # --- divergence, time-out, mu bookkeeping -------------------------------------------------
 
 

@@ -307,6 +307,8 @@ def test_task_summary():
         "scene": "scene_flat.xml",
         "episode_length": 500,
         "threshold": loco.THRESHOLD,
+        "curriculum_metric": "return",
+        "curriculum_threshold": loco.THRESHOLD,
         "step": loco.STEP,
         "curriculum_window": 1.0,
         "curriculum_metrics": ["return", "success"],

@@ -798,11 +798,11 @@ def test_a_cap_from_a_mu_holds_exactly_from_it(cfg, template):
     assert max_std(at) <= cap + 1e-6 < max_std(below)
 
 
-@pytest.mark.parametrize("retreat", [5.5, 9.0, float("inf")])
+@pytest.mark.parametrize("retreat", [0.85, 9.0, float("inf")])
 def test_curriculum_retreat_must_be_below_r_bar(cfg, retreat):
     with pytest.raises(ValueError, match="curriculum retreat must be finite and below R_bar"):
         override(cfg, task="running_jump", curriculum_retreat=retreat).validate()
-    override(cfg, task="running_jump", curriculum_retreat=5.4).validate()  # R_bar 5.5
+    override(cfg, task="running_jump", curriculum_retreat=0.84).validate()  # success, 0.85
 
 
 def test_curriculum_retreat_is_judged_in_the_metrics_units(cfg):
