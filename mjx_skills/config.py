@@ -16,6 +16,10 @@ from mjx_skills.env import EnvConfig
 from mjx_skills.ppo import PPOConfig
 from mjx_skills.task import Task, curriculum_metrics
 
+# what a field absent from a saved run's config (or its checkpoint's) stood for when the
+# run was saved, where the field's default now says something else: runs saved before
+# they could name a curriculum metric judged the return
+SAVED_BEFORE: dict[str, Any] = {"curriculum_metric": "return"}
 MAX_CURRICULUM_WINDOW = 100.0  # episodes per env per decision
 MAX_RETREAT_WINDOWS = 1000  # a patient retreat's patience and depth (windows, steps)
 
@@ -176,7 +180,9 @@ class TrainConfig:
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> TrainConfig:
-        d = dict(d)
+        """A saved run's config (config.json); fields it lacks read as `SAVED_BEFORE`
+        says, then as their defaults."""
+        d = SAVED_BEFORE | dict(d)
         ppo = PPOConfig(**d.pop("ppo", {}))
         env = EnvConfig(**d.pop("env", {}))
         options = tuple((str(k), float(v)) for k, v in d.pop("task_options", ()))

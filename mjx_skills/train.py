@@ -26,7 +26,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from mjx_skills import checkpoint, logs, ppo
-from mjx_skills.config import TrainConfig, with_task_defaults
+from mjx_skills.config import SAVED_BEFORE, TrainConfig, with_task_defaults
 from mjx_skills.curricula import threshold
 from mjx_skills.env import Env
 from mjx_skills.tasks import get_task
@@ -90,10 +90,11 @@ class Run:
         return self.checkpoint_identity() | {"iteration": it, "env_steps": steps, "wall_s": wall_s}
 
     def identity_defaults(self) -> dict:
-        """What a field missing from an older checkpoint's identity stands for: its
-        default, the behaviour the run had before the field existed (ppo.desired_kl = 0,
-        a fixed rate, for runs saved before it came)."""
-        return {"config": _structural(TrainConfig(task=self.config.task))}
+        """What a field missing from an older checkpoint's identity stands for: the
+        behaviour the run had before the field existed, its default (ppo.desired_kl = 0, a
+        fixed rate, for runs saved before it came) or, where the default now defers to the
+        task, what it was then (`SAVED_BEFORE`: the curriculum judged the return)."""
+        return {"config": _structural(TrainConfig(task=self.config.task, **SAVED_BEFORE))}
 
     def _eval_args(self, state: ppo.TrainState) -> tuple:
         """The evaluator's arguments for `state`: params, normaliser, the current mu and

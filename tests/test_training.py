@@ -36,7 +36,7 @@ from bench_scripts import benchmark_script
 from mjx_skills import checkpoint, logs, ppo, stages
 from mjx_skills.brax_parts import networks as ppo_networks
 from mjx_skills.checkpoint import CheckpointError
-from mjx_skills.config import PRESETS, override
+from mjx_skills.config import PRESETS, TrainConfig, override
 from mjx_skills.evaluate import load_run
 from mjx_skills.fork import fork
 from mjx_skills.tasks import get_task
@@ -818,10 +818,18 @@ def test_curriculum_retreat_is_judged_in_the_metrics_units(cfg):
 def test_checkpoint_from_before_a_config_field_existed(cfg, template, run_a, tmp_path):
     """A run saved before ppo.desired_kl existed trained at a fixed rate, the field's
     default: it resumes (it read as 'another run: desired_kl None vs 0.0'), but not into a
-    run that asks for an adaptive rate."""
-    run = Run.build(cfg)
+    run that asks for an adaptive rate. One saved before curriculum_metric existed judged
+    the return, though the field's default is now the task's metric: its config.json and
+    checkpoint read as the return, with the task's R_bar (threshold None) as then."""
+    saved = load_run_config(run_a).to_dict() | {"curriculum_threshold": None}  # as then
+    del saved["curriculum_metric"]
+    old_config = TrainConfig.from_dict(saved)
+    run = Run.build(old_config)
+    assert (run.config.curriculum_metric, run.config.curriculum_threshold) == ("return", None)
     meta = checkpoint.latest_meta(run_a)
+    meta["config"]["curriculum_threshold"] = None
     del meta["config"]["ppo"]["desired_kl"]
+    del meta["config"]["curriculum_metric"]
     old = tmp_path / "old"
     checkpoint.save(old, 6, checkpoint.restore_latest(run_a, template).state, meta)
     with pytest.raises(CheckpointError, match="desired_kl: checkpoint None"):
@@ -830,7 +838,7 @@ def test_checkpoint_from_before_a_config_field_existed(cfg, template, run_a, tmp
         old, template, expect=run.checkpoint_identity(), absent_as=run.identity_defaults()
     )
     assert kept.step == 6
-    adaptive = Run.build(override(cfg, **{"ppo.desired_kl": 0.01}))
+    adaptive = Run.build(override(old_config, **{"ppo.desired_kl": 0.01}))
     with pytest.raises(CheckpointError, match="desired_kl: checkpoint 0.0, this run 0.01"):
         checkpoint.restore_latest(
             old, template, expect=adaptive.checkpoint_identity(), absent_as=run.identity_defaults()
