@@ -476,7 +476,7 @@ def cmd_train(args) -> int:
             train_in_stages(config, run_dir, stages, devices=devices, **common)
             row = (logs.read_metrics(run_dir) or [None])[-1]
         else:
-            row = train(config, run_dir, devices=devices, **common)
+            row = train(config, run_dir, devices=devices, saved=args.resume is not None, **common)
     if not row:
         print(f"{run_dir} has already reached {config.total_steps:,} steps; pass --steps to extend")
         return 0

@@ -40,7 +40,7 @@ def load_run(run_dir: pathlib.Path, best: bool = False) -> tuple[Run, ppo.TrainS
         # The same physics on MJX's JAX path: a policy does not depend on the impl, so a
         # run trained with warp on a GPU evaluates and renders anywhere.
         config = override(config, **{"env.impl": "jax"})
-    run = Run.build(config, devices=jax.local_devices()[:1])
+    run = Run.build(config, devices=jax.local_devices()[:1], task_defaults=False)  # as trained
     folder = checkpoint.BEST_DIR if best else checkpoint.CHECKPOINT_DIR
     restored = checkpoint.restore_latest(run_dir, run.initial_state(), folder=folder)
     return run, restored.state, restored.step

@@ -68,7 +68,7 @@ def fork(
     if mu is not None and not 0.0 <= mu <= 1.0:
         raise ValueError(f"--mu must be in [0, 1], got {mu}")
     config = load_run_config(src)
-    run = Run.build(config)  # the source's config, to read its checkpoint
+    run = Run.build(config, task_defaults=False)  # the source's config, to read its checkpoint
     restored = checkpoint.restore_latest(
         src,
         run.initial_state(),
@@ -95,7 +95,7 @@ def fork(
     )
     new_options = new_config.task_options
     new_retreat = patience is not None or depth is not None  # a patient one, started afresh
-    new_run = Run.build(new_config)  # validates the changes
+    new_run = Run.build(new_config, task_defaults=False)  # validates the changes, and only them
     if seed is not None:
         state = _reseeded(state, seed, restored.step)
     if settings and not checkpoint.same_shapes(state, new_run.initial_state()):

@@ -244,7 +244,7 @@ def train_in_stages(
                 break
         current = dataclasses.replace(current, max_minutes=left)
         until = stage.from_mu if stage else None
-        row = train(current, run_dir, resume, devices, reporter, say, until_mu=until)
+        row = train(current, run_dir, resume, devices, reporter, say, until_mu=until, saved=resume)
         resume = True
         if stage is None or not row.get("reached_until_mu"):
             break  # the last stage ran to the end; or a signal, time or steps stopped it

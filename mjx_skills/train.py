@@ -49,8 +49,14 @@ class Run:
     evaluate: Callable
 
     @classmethod
-    def build(cls, config: TrainConfig, devices=None) -> Run:
-        config = with_task_defaults(config)  # checkpoints and config.json name the values used
+    def build(cls, config: TrainConfig, devices=None, task_defaults: bool = True) -> Run:
+        """The run of `config`, with the task's defaults written in (`task_defaults`), so
+        its checkpoints and config.json name the values used. A saved run's config already
+        names them: built from it (resume, fork, eval) with `task_defaults=False`, a
+        default added since does not change what it trained with (a running jump saved
+        uncapped stays uncapped, not refused as another run for the cap it never had)."""
+        if task_defaults:
+            config = with_task_defaults(config)
         devices = tuple(devices if devices is not None else jax.local_devices())
         config.validate(len(devices))
         parts = _build(
@@ -389,8 +395,13 @@ def train(
     say: Callable[[str], None] = print,
     stop_after: int | None = None,
     until_mu: float | None = None,
+    saved: bool = False,
 ) -> dict:
     """Train (or continue) a run in `run_dir`. Returns the last metrics row.
+
+    `saved`: `config` is the run dir's own (load_run_config, as `--resume` reads it), so it
+    is built as saved (`Run.build`'s `task_defaults=False`); a config built afresh (a
+    preset) gets the task's defaults, resumed or not.
 
     `reporter` is called with each row (the CLI's progress display). `stop_after` ends
     the run after that many iterations of this call, with a checkpoint (for tests).
@@ -402,7 +413,7 @@ def train(
     often at mu = 1.
     """
     run_dir = pathlib.Path(run_dir)
-    run = Run.build(config, devices)
+    run = Run.build(config, devices, task_defaults=not saved)
     config = run.config  # with the task's defaults written in
     state, log, wall_offset = _start(run, run_dir, resume, say)
     spec = run.env.task.curriculum

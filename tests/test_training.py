@@ -815,6 +815,31 @@ def test_curriculum_retreat_is_judged_in_the_metrics_units(cfg):
     override(judged, curriculum_retreat=0.1).validate()
 
 
+def test_a_task_default_added_since_a_run_was_saved_leaves_it_as_saved(cfg, copy_a, monkeypatch):
+    """A task default that came after a run was saved (as the running jump's noise cap
+    came after its uncapped runs) is written into new runs only: the saved run resumes,
+    forks and evaluates with what it trained with, where building its config afresh
+    would refuse its checkpoint as another run's."""
+    from mjx_skills import train as train_module
+
+    defaults = train_module.with_task_defaults
+
+    def capped(config):
+        return override(defaults(config), **{"ppo.max_action_std": 0.3})
+
+    monkeypatch.setattr(train_module, "with_task_defaults", capped)
+    saved = load_run_config(copy_a)
+    assert saved.ppo.max_action_std is None
+    assert Run.build(saved).config.ppo.max_action_std == 0.3  # a new run gets it
+    with pytest.raises(CheckpointError, match="max_action_std: checkpoint None, this run 0.3"):
+        train(saved, copy_a, resume=True, say=quiet)
+    longer = override(saved, total_steps=saved.total_steps + cfg.ppo.env_steps_per_iteration)
+    row = train(longer, copy_a, resume=True, say=quiet, saved=True)
+    assert row["iteration"] == ITERATIONS + 1
+    assert load_run(copy_a)[0].config.ppo.max_action_std is None  # evaluated as trained
+    assert load_run_config(copy_a).ppo.max_action_std is None
+
+
 def test_checkpoint_from_before_a_config_field_existed(cfg, template, run_a, tmp_path):
     """A run saved before ppo.desired_kl existed trained at a fixed rate, the field's
     default: it resumes (it read as 'another run: desired_kl None vs 0.0'), but not into a
