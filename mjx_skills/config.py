@@ -74,23 +74,25 @@ class TrainConfig:
     def iterations(self) -> int:
         return max(1, math.ceil(self.total_steps / self.ppo.env_steps_per_iteration))
 
-    def judged_metric(self) -> str:
-        """What the threshold rule judges: the config's metric, or the task's."""
+    def get_task(self) -> Task:
+        """The task this config trains, with its options (an unknown one: ValueError)."""
         from mjx_skills.tasks import get_task
 
+        return get_task(self.task, dict(self.task_options))
+
+    def judged_metric(self) -> str:
+        """What the threshold rule judges: the config's metric, or the task's."""
         if self.curriculum_metric is not None:
             return self.curriculum_metric
-        return get_task(self.task, dict(self.task_options)).curriculum.metric
+        return self.get_task().curriculum.metric
 
     def curriculum_r_bar(self) -> float:
         """The threshold rule's R_bar, in the judged metric's units: the config's, or the
         task's for that metric (its R_bar for the return, as runs saved before a task
         judged another metric by default name it)."""
-        from mjx_skills.tasks import get_task
-
         if self.curriculum_threshold is not None:
             return self.curriculum_threshold
-        spec = get_task(self.task, dict(self.task_options)).curriculum
+        spec = self.get_task().curriculum
         metric = self.judged_metric()
         r_bar = spec.threshold_for(metric)
         if r_bar is None:
@@ -104,11 +106,9 @@ class TrainConfig:
     def curriculum_min_episodes(self) -> float:
         """Finished episodes (all devices) that each curriculum decision pools: the
         config's window, or the task's, times num_envs."""
-        from mjx_skills.tasks import get_task
-
         window = self.curriculum_window
         if window is None:
-            window = get_task(self.task, dict(self.task_options)).curriculum.window
+            window = self.get_task().curriculum.window
         return max(1.0, window * self.ppo.num_envs)
 
     def validate(self, num_devices: int = 1) -> None:
@@ -138,9 +138,7 @@ class TrainConfig:
             )
         if not 0 <= self.seed < 2**31:
             raise ValueError(f"seed must be in [0, 2^31), got {self.seed}")
-        from mjx_skills.tasks import get_task
-
-        task = get_task(self.task, dict(self.task_options))  # unknown task or option, bad value
+        task = self.get_task()  # unknown task or option, bad value
         self._validate_metric(curriculum_metrics(task))
         retreat = self.curriculum_retreat
         if retreat is not None:
@@ -237,9 +235,7 @@ def with_task_defaults(config: TrainConfig) -> TrainConfig:
     """The config with the task's own defaults written in (its reach, `EnvConfig.for_task`;
     its noise cap, `PPOConfig.for_task`), so a saved run keeps what it trained with after
     the task's defaults change."""
-    from mjx_skills.tasks import get_task
-
-    task = get_task(config.task, dict(config.task_options))
+    task = config.get_task()
     return dataclasses.replace(
         _with_task_judging(config, task),
         env=config.env.for_task(task),

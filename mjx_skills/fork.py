@@ -125,7 +125,7 @@ def fork(
         "curriculum_retreat_patience": new_run.config.curriculum_retreat_patience,
         "curriculum_retreat_depth": new_run.config.curriculum_retreat_depth,
         "settings": settings,
-        "curriculum_metric": new_run.config.curriculum_metric,
+        "curriculum_metric": new_run.config.judged_metric(),
         "curriculum_threshold": new_run.config.curriculum_r_bar(),
         "curriculum_min_episodes": new_run.config.curriculum_min_episodes(),
         "seed": new_run.config.seed,
@@ -141,7 +141,7 @@ def forked_config(config: TrainConfig, options: dict, settings: dict, **fields) 
     new_options = tuple(sorted((dict(config.task_options) | options).items()))
     new = override(config, task_options=new_options, **fields, **settings)
     metric, r_bar = fields.get("curriculum_metric"), fields.get("curriculum_threshold")
-    if metric not in (None, config.curriculum_metric) and r_bar is None:
+    if metric not in (None, config.judged_metric()) and r_bar is None:
         # the source's threshold judged another quantity: the new metric's own is needed
         # (the task's, where it is the task's metric; validation asks for one otherwise)
         new = dataclasses.replace(new, curriculum_threshold=None)
@@ -160,6 +160,6 @@ def _judging(curriculum, old, new):
     """The curriculum state judging as the new config says: its threshold, and an empty
     window where the metric changed."""
     curriculum = curriculum.replace(threshold=jnp.float32(new.curriculum_r_bar()))
-    if new.curriculum_metric == old.curriculum_metric:
+    if new.judged_metric() == old.judged_metric():
         return curriculum
     return curriculum.replace(last_mean_return=jnp.float32(jnp.nan), last_episodes=jnp.float32(0))

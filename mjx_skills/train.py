@@ -67,7 +67,7 @@ class Run:
             config.eval_envs,
             config.curriculum_min_episodes(),
             config.curriculum_retreat,
-            config.curriculum_metric,
+            config.judged_metric(),  # a saved config built as saved may name none
             devices,
         )
         return cls(config, *parts)
@@ -421,7 +421,7 @@ def train(
     total = config.iterations
     batch = config.ppo.env_steps_per_iteration
     best_so_far = best_score(run_dir) if resume else None
-    r_bar = config.curriculum_r_bar()
+    r_bar, judged = config.curriculum_r_bar(), config.judged_metric()
     t_start = last_save = time.perf_counter()
     row: dict = {}
     try:
@@ -439,7 +439,7 @@ def train(
                     "env_steps": it * batch,
                     "wall_s": wall_offset + time.perf_counter() - t_start,
                     "steps_per_s": batch / dt,
-                    **curriculum_row(spec, curriculum, config.curriculum_metric),
+                    **curriculum_row(spec, curriculum, judged),
                     **metrics_row(metrics),
                 }
                 if it == start + 1:
@@ -457,7 +457,7 @@ def train(
                 if (config.eval_every and it % config.eval_every == 0) or last:
                     warming.result()  # compiled (and any error it raised, raised here)
                     row |= run.eval_row(state)
-                    score = target_score(row, r_bar, config.curriculum_metric)
+                    score = target_score(row, r_bar, judged)
                 learned = learned_enough(row, config.until_success)
                 log.write(row)
                 if score is not None and (best_so_far is None or score > best_so_far):

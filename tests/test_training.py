@@ -840,6 +840,15 @@ def test_a_task_default_added_since_a_run_was_saved_leaves_it_as_saved(cfg, copy
     assert load_run_config(copy_a).ppo.max_action_std is None
 
 
+def test_a_saved_config_that_names_no_metric_judges_the_tasks(cfg, tmp_path):
+    """A config built as saved (no task defaults written in) that names no curriculum
+    metric, as a config.json written before its run's first build does, judges the task's:
+    the iteration, its log row and the best checkpoint's score all read the same one."""
+    assert cfg.curriculum_metric is None
+    row = train(cfg, tmp_path / "run", say=quiet, stop_after=1, saved=True)
+    assert row["iteration"] == 1 and "curriculum_return" in row
+
+
 def test_checkpoint_from_before_a_config_field_existed(cfg, template, run_a, tmp_path):
     """A run saved before ppo.desired_kl existed trained at a fixed rate, the field's
     default: it resumes (it read as 'another run: desired_kl None vs 0.0'), but not into a
