@@ -1,0 +1,173 @@
+"""How does a running-jump policy pass the hurdle? Numbers for what its frames show.
+
+Two runs' policies can clear the same height in different ways, and only one of them may
+carry on to 0.40 m: a jump with the trunk level and the legs tucked, or a rear-up that
+lifts the trunk's centre with the hind feet still on the floor and hops over nose-down
+(skills.json running_jump, NOTES.md). The guiding trajectory sees the trunk's height only,
+so both can follow it. This script rolls out a run's policy (its mode) at a given mu on
+the CPU and reports, per episode:
+
+- `max_nose_up_deg`: the trunk's largest nose-up pitch before its centre passes the hurdle;
+- `trunk_z_at_guide_knot`: the trunk centre's height where it passes the guide's knot
+  0.45 m before the hurdle, and the guide's height there;
+- `hind_feet_on_floor_at_knot`: whether a hind foot was on the floor then;
+- `hind_foot_clearance`, `hind_calf_clearance`: the lowest point of a hind foot (sphere) or
+  calf (capsule) above the hurdle's top while that part is over the hurdle (negative: it
+  went into it; near 0: it grazed it);
+- `nose_up_deg_at_lowest_hind_point`: the trunk's pitch at that lowest point's step (a
+  trunk still nose up there holds the hind legs low);
+- `success`, `touched_by_hind_legs`: the task's own detectors.
+
+    python benchmarks/jump_style.py RUN_DIR [--best] [--mu 0.9 1.0] [--episodes 8]
+                                    [--out benchmarks/results/jump_style.json]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import pathlib
+import sys
+
+import mujoco
+import numpy as np
+
+ROOT = pathlib.Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from mjx_skills.evaluate import load_run  # noqa: E402
+from mjx_skills.render import episode_qpos, rollout  # noqa: E402
+from tasks import running_jump as rj  # noqa: E402
+
+ON_FLOOR = 0.005  # m: a foot sphere's bottom this close to the floor counts as on it
+HIND_LEGS = ("RR", "RL")
+AXIS_SAMPLES = np.linspace(-1.0, 1.0, 11)  # points along a calf capsule's axis
+
+
+def nose_up_pitch(quat: np.ndarray) -> float:
+    """Pitch (rad, positive nose up) of a trunk quaternion (w, x, y, z): the angle of its
+    forward axis above the horizontal."""
+    rot = np.zeros(9)
+    mujoco.mju_quat2Mat(rot, quat)
+    forward = rot.reshape(3, 3)[:, 0]
+    return float(np.arctan2(forward[2], np.hypot(forward[0], forward[1])))
+
+
+def geom_points(model: mujoco.MjModel, data: mujoco.MjData, geom: int) -> np.ndarray:
+    """[k, 3] points on a geom's axis (a sphere's centre; along a capsule's z axis), each
+    to be taken with the geom's radius."""
+    centre = data.geom_xpos[geom]
+    if model.geom_type[geom] != mujoco.mjtGeom.mjGEOM_CAPSULE:
+        return centre[None]
+    axis = data.geom_xmat[geom].reshape(3, 3)[:, 2] * model.geom_size[geom][1]
+    return centre + AXIS_SAMPLES[:, None] * axis
+
+
+def episode_style(model: mujoco.MjModel, qpos: np.ndarray, height: float) -> dict:
+    """The style numbers of one episode's qpos trajectory over a hurdle of `height`."""
+    data = mujoco.MjData(model)
+    geom = {
+        (leg, part): mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, f"{leg}_{part}")
+        for leg in HIND_LEGS
+        for part in ("foot", "calf")
+    }
+    front_face = rj.OBSTACLE_X - rj.OBSTACLE_HALF_SIZE[0]
+    back_face = rj.OBSTACLE_X + rj.OBSTACLE_HALF_SIZE[0]
+    knot_x = rj.OBSTACLE_X + rj.KNOTS_X[1]
+    max_pitch, at_knot = -np.inf, None
+    clearance = {"foot": np.inf, "calf": np.inf}
+    pitch_at_lowest = None  # the trunk's pitch when a hind part was lowest over the hurdle
+    for q in qpos:
+        data.qpos[:] = q
+        mujoco.mj_kinematics(model, data)
+        trunk_x, trunk_z = float(q[0]), float(q[2])
+        if trunk_x < rj.OBSTACLE_X:
+            max_pitch = max(max_pitch, nose_up_pitch(q[3:7]))
+        if at_knot is None and trunk_x >= knot_x:
+            foot_bottoms = [
+                data.geom_xpos[geom[leg, "foot"]][2] - model.geom_size[geom[leg, "foot"]][0]
+                for leg in HIND_LEGS
+            ]
+            at_knot = {
+                "trunk_z": round(trunk_z, 3),
+                "guide_z": round(float(rj.guide_height(height, trunk_x)), 3),
+                "hind_feet_on_floor": bool(min(foot_bottoms) < ON_FLOOR),
+            }
+        for (_, part), g in geom.items():
+            radius = model.geom_size[g][0]
+            points = geom_points(model, data, g)
+            over = (points[:, 0] >= front_face - radius) & (points[:, 0] <= back_face + radius)
+            if over.any():
+                lowest = float(points[over, 2].min()) - radius - height
+                if lowest < min(clearance.values()):
+                    pitch_at_lowest = nose_up_pitch(q[3:7])
+                clearance[part] = min(clearance[part], lowest)
+    return {
+        "max_nose_up_deg": round(float(np.degrees(max_pitch)), 1),
+        "trunk_z_at_guide_knot": at_knot,
+        "hind_foot_clearance": None if np.isinf(clearance["foot"]) else round(clearance["foot"], 3),
+        "nose_up_deg_at_lowest_hind_point": None
+        if pitch_at_lowest is None
+        else round(float(np.degrees(pitch_at_lowest)), 1),
+        "hind_calf_clearance": None if np.isinf(clearance["calf"]) else round(clearance["calf"], 3),
+    }
+
+
+def measure(run_dir: pathlib.Path, best: bool, mu: float, episodes: int) -> dict:
+    run, state, step = load_run(run_dir, best)
+    if run.env.task.name != "running_jump":
+        raise SystemExit(f"{run_dir}: a {run.env.task.name} run, not a running jump")
+    qpos, outs = rollout(run, state, mu, episodes)
+    done = np.asarray(outs.done)
+    height = float(run.env.task.curriculum.value(mu))
+    rows = []
+    for e, q in enumerate(episode_qpos(qpos, done)):
+        row = episode_style(run.env.mj_model, q, height)
+        end = np.flatnonzero(done[:, e])
+        last = end[0] if end.size else done.shape[0] - 1
+        row["success"] = bool(np.asarray(outs.success)[last, e])
+        touched = np.asarray(outs.episode_stats["touched_by_hind_legs"])
+        row["touched_by_hind_legs"] = bool(touched[last, e] > 0.5)
+        rows.append(row)
+    pitches = [r["max_nose_up_deg"] for r in rows]
+    clear = [r["hind_foot_clearance"] for r in rows if r["hind_foot_clearance"] is not None]
+    calf = [r["hind_calf_clearance"] for r in rows if r["hind_calf_clearance"] is not None]
+    return {
+        "run": str(run_dir),
+        "checkpoint": int(step),
+        "best": best,
+        "mu": mu,
+        "obstacle_height_m": round(height, 3),
+        "episodes": rows,
+        "median_max_nose_up_deg": float(np.median(pitches)),
+        "median_hind_foot_clearance_m": float(np.median(clear)) if clear else None,
+        "median_hind_calf_clearance_m": float(np.median(calf)) if calf else None,
+        "success_rate": float(np.mean([r["success"] for r in rows])),
+    }
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("run_dir", type=pathlib.Path)
+    parser.add_argument("--best", action="store_true", help="the run's best/ checkpoint")
+    parser.add_argument("--mu", type=float, nargs="+", default=[1.0])
+    parser.add_argument("--episodes", type=int, default=8)
+    parser.add_argument("--out", type=pathlib.Path, help="write the results here (JSON)")
+    args = parser.parse_args()
+    if args.episodes < 1 or any(not 0.0 <= m <= 1.0 for m in args.mu):
+        parser.error("--episodes must be >= 1 and each --mu in [0, 1]")
+    results = [measure(args.run_dir, args.best, m, args.episodes) for m in args.mu]
+    for r in results:
+        print(
+            f"mu {r['mu']:.2f} ({r['obstacle_height_m']} m): success {r['success_rate']:.2f}, "
+            f"nose up {r['median_max_nose_up_deg']} deg, hind-foot clearance "
+            f"{r['median_hind_foot_clearance_m']} m, hind-calf clearance "
+            f"{r['median_hind_calf_clearance_m']} m (medians of {len(r['episodes'])})"
+        )
+    if args.out:
+        args.out.write_text(json.dumps(results, indent=2) + "\n")
+        print(f"wrote {args.out}")
+
+
+if __name__ == "__main__":
+    main()
