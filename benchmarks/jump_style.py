@@ -1,16 +1,15 @@
 """How does a running-jump policy pass the hurdle? Numbers for what its frames show.
 
-Two runs' policies can clear the same height in different ways, and only one of them may
-carry on to 0.40 m: a jump with the trunk level and the legs tucked, or a rear-up that
-lifts the trunk's centre with the hind feet still on the floor and hops over nose-down
-(skills.json running_jump, NOTES.md). The guiding trajectory sees the trunk's height only,
-so both can follow it. This script rolls out a run's policy (its mode) at a given mu on
-the CPU and reports, per episode:
+Two runs' policies can rear alike before the hurdle and still differ in what decides a
+clearance: whether the trunk has pitched over by the time the hind legs cross, which lifts
+them, or is still nose up, which holds them low (jump_style_running_jump.json, NOTES.md).
+The guiding trajectory sees the trunk's height only, so both can follow it. This script
+rolls out a run's policy (its mode) at a given mu on the CPU and reports, per episode:
 
 - `max_nose_up_deg`: the trunk's largest nose-up pitch before its centre passes the hurdle;
-- `trunk_z_at_guide_knot`: the trunk centre's height where it passes the guide's knot
-  0.45 m before the hurdle, and the guide's height there;
-- `hind_feet_on_floor_at_knot`: whether a hind foot was on the floor then;
+- `trunk_z_at_guide_knot`: where the trunk's centre passes the guide's knot 0.45 m before
+  the hurdle, its height (`trunk_z`), the guide's (`guide_z`) and whether a hind foot was
+  on the floor (`hind_feet_on_floor`);
 - `hind_foot_clearance`, `hind_calf_clearance`: the lowest point of a hind foot (sphere) or
   calf (capsule) above the hurdle's top while that part is over the hurdle (negative: it
   went into it; near 0: it grazed it);
@@ -35,8 +34,10 @@ import numpy as np
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from mjx_skills import checkpoint  # noqa: E402
 from mjx_skills.evaluate import load_run  # noqa: E402
 from mjx_skills.render import episode_qpos, rollout  # noqa: E402
+from mjx_skills.train import RunDirError  # noqa: E402
 from tasks import running_jump as rj  # noqa: E402
 
 ON_FLOOR = 0.005  # m: a foot sphere's bottom this close to the floor counts as on it
@@ -116,15 +117,18 @@ def episode_style(model: mujoco.MjModel, qpos: np.ndarray, height: float) -> dic
 def measure(run_dir: pathlib.Path, best: bool, mu: float, episodes: int) -> dict:
     run, state, step = load_run(run_dir, best)
     if run.env.task.name != "running_jump":
-        raise SystemExit(f"{run_dir}: a {run.env.task.name} run, not a running jump")
+        print(
+            f"jump_style.py: {run_dir}: a {run.env.task.name} run, not a running jump",
+            file=sys.stderr,
+        )
+        raise SystemExit(2)
     qpos, outs = rollout(run, state, mu, episodes)
     done = np.asarray(outs.done)
     height = float(run.env.task.curriculum.value(mu))
     rows = []
     for e, q in enumerate(episode_qpos(qpos, done)):
         row = episode_style(run.env.mj_model, q, height)
-        end = np.flatnonzero(done[:, e])
-        last = end[0] if end.size else done.shape[0] - 1
+        last = len(q) - 1  # the step its episode ended at (episode_qpos cut it there)
         row["success"] = bool(np.asarray(outs.success)[last, e])
         touched = np.asarray(outs.episode_stats["touched_by_hind_legs"])
         row["touched_by_hind_legs"] = bool(touched[last, e] > 0.5)
@@ -156,7 +160,11 @@ def main() -> None:
     args = parser.parse_args()
     if args.episodes < 1 or any(not 0.0 <= m <= 1.0 for m in args.mu):
         parser.error("--episodes must be >= 1 and each --mu in [0, 1]")
-    results = [measure(args.run_dir, args.best, m, args.episodes) for m in args.mu]
+    try:
+        results = [measure(args.run_dir, args.best, m, args.episodes) for m in args.mu]
+    except (checkpoint.CheckpointError, RunDirError, OSError) as e:
+        print(f"jump_style.py: {str(e).splitlines()[0]}", file=sys.stderr)
+        raise SystemExit(2) from None
     for r in results:
         print(
             f"mu {r['mu']:.2f} ({r['obstacle_height_m']} m): success {r['success_rate']:.2f}, "

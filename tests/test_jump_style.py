@@ -74,3 +74,13 @@ def test_a_trajectory_that_never_reaches_the_hurdle_has_no_clearance(model):
     assert style["hind_foot_clearance"] is None
     assert style["hind_calf_clearance"] is None
     assert style["trunk_z_at_guide_knot"] is None
+
+
+def test_a_missing_run_dir_is_one_line_and_exit_2(tmp_path, monkeypatch, capsys):
+    monkeypatch.setattr("sys.argv", ["jump_style.py", str(tmp_path / "no_run")])
+    with pytest.raises(SystemExit) as exit_:
+        jump_style.main()
+    assert exit_.value.code == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("jump_style.py: ") and "not a run dir" in err
+    assert len(err.splitlines()) == 1
