@@ -37,11 +37,11 @@ sys.path.insert(0, str(ROOT))
 from mjx_skills import checkpoint  # noqa: E402
 from mjx_skills.evaluate import load_run  # noqa: E402
 from mjx_skills.render import episode_qpos, rollout  # noqa: E402
+from mjx_skills.robot import HIND_LEGS  # noqa: E402
 from mjx_skills.train import RunDirError  # noqa: E402
 from tasks import running_jump as rj  # noqa: E402
 
 ON_FLOOR = 0.005  # m: a foot sphere's bottom this close to the floor counts as on it
-HIND_LEGS = ("RR", "RL")
 AXIS_SAMPLES = np.linspace(-1.0, 1.0, 11)  # points along a calf capsule's axis
 
 
@@ -117,11 +117,7 @@ def episode_style(model: mujoco.MjModel, qpos: np.ndarray, height: float) -> dic
 def measure(run_dir: pathlib.Path, best: bool, mu: float, episodes: int) -> dict:
     run, state, step = load_run(run_dir, best)
     if run.env.task.name != "running_jump":
-        print(
-            f"jump_style.py: {run_dir}: a {run.env.task.name} run, not a running jump",
-            file=sys.stderr,
-        )
-        raise SystemExit(2)
+        raise ValueError(f"{run_dir}: a {run.env.task.name} run, not a running jump")
     qpos, outs = rollout(run, state, mu, episodes)
     done = np.asarray(outs.done)
     height = float(run.env.task.curriculum.value(mu))
@@ -162,7 +158,7 @@ def main() -> None:
         parser.error("--episodes must be >= 1 and each --mu in [0, 1]")
     try:
         results = [measure(args.run_dir, args.best, m, args.episodes) for m in args.mu]
-    except (checkpoint.CheckpointError, RunDirError, OSError) as e:
+    except (checkpoint.CheckpointError, RunDirError, OSError, ValueError) as e:
         print(f"jump_style.py: {str(e).splitlines()[0]}", file=sys.stderr)
         raise SystemExit(2) from None
     for r in results:

@@ -18,7 +18,9 @@ import mujoco
 import numpy as np
 from flax import struct
 
-LEGS = ("FR", "FL", "RR", "RL")
+FRONT_LEGS = ("FR", "FL")
+HIND_LEGS = ("RR", "RL")
+LEGS = FRONT_LEGS + HIND_LEGS
 JOINTS_PER_LEG = ("abduction", "hip", "knee")
 
 

@@ -38,7 +38,7 @@ from flax import struct
 from mjx_skills.curricula import running_jump as curriculum
 from mjx_skills.posture import on_feet, touching, trunk_clearance, uprightness
 from mjx_skills.rewards import forward_velocity, joint_torque_l2
-from mjx_skills.robot import GO1, RobotState
+from mjx_skills.robot import FRONT_LEGS, GO1, HIND_LEGS, RobotState
 from mjx_skills.spline import ClampedSpline
 from mjx_skills.task import CONTROL_DT, CurriculumSpec, Task, weighted_reward
 
@@ -98,8 +98,8 @@ TOUCHING_PARTS = ("trunk", "front_legs", "hind_legs")
 PART_MASKS = np.array(
     [
         [pair.startswith(GO1.trunk_geom) for pair in OBSTACLE_PAIRS],
-        [pair.startswith(("FR_", "FL_")) for pair in OBSTACLE_PAIRS],
-        [pair.startswith(("RR_", "RL_")) for pair in OBSTACLE_PAIRS],
+        [pair.startswith(tuple(f"{leg}_" for leg in FRONT_LEGS)) for pair in OBSTACLE_PAIRS],
+        [pair.startswith(tuple(f"{leg}_" for leg in HIND_LEGS)) for pair in OBSTACLE_PAIRS],
     ]
 )
 
