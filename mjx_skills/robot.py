@@ -34,6 +34,9 @@ class RobotSpec:
     # the trunk collision box's half sizes (m), as in assets/go1_body.xml (a test checks):
     # pure functions of the state (clearance, "past the obstacle") need them without a model
     trunk_half_sizes: tuple[float, float, float] = (0.125, 0.04, 0.057)
+    # how far the hips sit ahead of (front) and behind (hind) the trunk's centre (m), as in
+    # assets/go1_body.xml (a test checks): where the legs hang from, for the same reason
+    hip_offset_x: float = 0.1881
     joints: tuple[str, ...] = tuple(f"{leg}_{j}" for leg in LEGS for j in JOINTS_PER_LEG)
     feet: tuple[str, ...] = tuple(f"{leg}_foot" for leg in LEGS)
     calves: tuple[str, ...] = tuple(f"{leg}_calf" for leg in LEGS)
@@ -156,6 +159,14 @@ class RobotState:
     joint_torque: jax.Array  # [12]
     # [len(task.contact_pairs)]: 1.0 where that contact pair touched in the control step
     contacts: jax.Array = struct.field(default_factory=lambda: jnp.zeros((0,)))
+
+
+def rotate(quat: jax.Array, v: jax.Array) -> jax.Array:
+    """Express trunk-frame vector `v` in the world frame, by unit quaternion `quat` (wxyz)."""
+    w, u = quat[0], quat[1:]
+    # R v = v + 2w (u x v) + 2 u x (u x v)
+    t = jnp.cross(u, v)
+    return v + 2.0 * w * t + 2.0 * jnp.cross(u, t)
 
 
 def rotate_inverse(quat: jax.Array, v: jax.Array) -> jax.Array:

@@ -9,6 +9,10 @@ mu at each reset. The paper's reward terms, sign-free with signed weights below:
   trajectory, a clamped cubic spline of height over forward position that rises over the
   obstacle, whose knots follow the obstacle's height (so the robot jumps, instead of
   stopping before the obstacle or pushing through it);
+- `rear_trajectory_deviation_l2` (off by default, the `rear_guide_weight` option): the same
+  distance for the trunk's rear end, the hind hips, at its own forward position, so the
+  trunk pitches with the guide (nose down past the peak) and lifts the hind legs over the
+  obstacle (not one of the paper's terms; see REAR_GUIDE_WEIGHT for why);
 - `obstacle_contact`: 1 while any robot geom (trunk, feet, calves) touches the obstacle
   (once its top is above the floor: below it, only feet sunk into the floor reach it);
 - `obstacle_first_contact`: 1 at the step of the episode's first such contact, a one-off
@@ -38,7 +42,7 @@ from flax import struct
 from mjx_skills.curricula import running_jump as curriculum
 from mjx_skills.posture import on_feet, touching, trunk_clearance, uprightness
 from mjx_skills.rewards import forward_velocity, joint_torque_l2
-from mjx_skills.robot import FRONT_LEGS, GO1, HIND_LEGS, RobotState
+from mjx_skills.robot import FRONT_LEGS, GO1, HIND_LEGS, RobotState, rotate
 from mjx_skills.spline import ClampedSpline
 from mjx_skills.task import CONTROL_DT, CurriculumSpec, Task, weighted_reward
 
@@ -86,6 +90,17 @@ CONTACT_COST = 10.0
 # GPU collapse traced; the CPU probes running_jump_raised_obstacle_touch_ends and
 # _touch_ends_from_scratch).
 TOUCH_ENDS = True
+# The weight of the rear guide term (return units per m^2 per s; the `rear_guide_weight`
+# option; the centre's term is -20). Both 15-min GPU runs that reached 0.36 m reared
+# 45-55 deg before the hurdle; the one whose best checkpoint cleared 0.40 m in 79 % of
+# 1000 episodes (a5f4e10) was nose down 28-52 deg when its hind legs crossed it and its
+# hind calves passed 3-5 cm over, while the other (7a95487) was still 38-43 deg nose up
+# there and caught 0.40 m with them in every episode (jump_style_running_jump.json). The
+# centre's term cannot tell them apart: at 0.355 m, where both clear, it cost 0.43 and
+# 0.45 of the return; the rear end's at the same weight cost 0.34 and 0.47, most of the
+# difference within 0.6 m of the hurdle (benchmarks/results/NOTES.md). Untested in
+# training on a GPU, so off by default.
+REAR_GUIDE_WEIGHT = 0.0
 
 # the pairs of assets/scene_obstacle.xml the task reads, in this order
 OBSTACLE_PAIRS = GO1.pairs_with("obstacle")  # trunk, 4 feet, 4 calves
@@ -107,6 +122,7 @@ WEIGHTS = {
     "forward_velocity": 1.0,
     "joint_torque_l2": -2e-4,
     "trajectory_deviation_l2": -20.0,
+    "rear_trajectory_deviation_l2": -REAR_GUIDE_WEIGHT,
     "obstacle_contact": -CONTACT_COST,
     # Not among the paper's terms. At 0.1 a step alone, a toe clipping the obstacle cost
     # ~0.3 of a ~6 return: a GPU run's mode touched it in every evaluation from mu 0.2 on
@@ -216,6 +232,17 @@ def trajectory_deviation_l2(robot: RobotState, p: Params) -> jax.Array:
     return jnp.square(robot.trunk_pos[2] - guide_height(p.obstacle_height, robot.trunk_pos[0]))
 
 
+def rear_point(robot: RobotState) -> jax.Array:
+    """[3] world position of the trunk's rear end: the midpoint of the hind hips, where the
+    hind legs hang from."""
+    return robot.trunk_pos + rotate(robot.trunk_quat, jnp.asarray([-GO1.hip_offset_x, 0.0, 0.0]))
+
+
+def rear_trajectory_deviation_l2(robot: RobotState, p: Params) -> jax.Array:
+    rear = rear_point(robot)
+    return jnp.square(rear[2] - guide_height(p.obstacle_height, rear[0]))
+
+
 def obstacle_contact_by_part(robot: RobotState, p: Params) -> jax.Array:
     """[3] bool: which of TOUCHING_PARTS touches the obstacle. A top below the floor is
     under it: what touches it there is a foot sunk into the soft floor (1.4-2.3 cm at
@@ -260,6 +287,7 @@ def reward(
         "forward_velocity": forward_velocity(robot, MAX_SPEED),
         "joint_torque_l2": joint_torque_l2(robot),
         "trajectory_deviation_l2": trajectory_deviation_l2(robot, p),
+        "rear_trajectory_deviation_l2": rear_trajectory_deviation_l2(robot, p),
         "obstacle_contact": obstacle_contact(robot, p),
         "obstacle_first_contact": obstacle_first_contact(robot, p, m),
         "upright_after_passing": upright_after_passing(robot, m),
@@ -341,11 +369,13 @@ def make(
     touch_cost: float = TOUCH_COST,
     contact_cost: float = CONTACT_COST,
     touch_ends: float = float(TOUCH_ENDS),
+    rear_guide_weight: float = REAR_GUIDE_WEIGHT,
 ) -> Task:
     """The task with the obstacle's target height (m, at mu = 1), the cost of the
     episode's first contact with it (return units; 0 leaves the per-step cost alone), the
     cost of each second of contact (return units per s; 0 leaves the first contact's), and
-    whether a touch ends the episode (1) or not (0; see TOUCH_ENDS)."""
+    whether a touch ends the episode (1) or not (0; see TOUCH_ENDS), and the weight of the
+    rear end's distance from the guide (0 leaves it out; see REAR_GUIDE_WEIGHT)."""
     top = 2 * OBSTACLE_HALF_SIZE[2]
     if not 0.0 < obstacle_height <= top:
         raise ValueError(f"obstacle_height must be in (0, {top:g}] m, got {obstacle_height}")
@@ -355,9 +385,12 @@ def make(
         raise ValueError(f"contact_cost must be in [0, 1000], got {contact_cost}")
     if touch_ends not in (0.0, 1.0):
         raise ValueError(f"touch_ends must be 0 or 1, got {touch_ends}")
+    if not 0.0 <= rear_guide_weight <= 1000.0:
+        raise ValueError(f"rear_guide_weight must be in [0, 1000], got {rear_guide_weight}")
     weights = WEIGHTS | {
         "obstacle_first_contact": -touch_cost / CONTROL_DT,
         "obstacle_contact": -contact_cost,
+        "rear_trajectory_deviation_l2": -rear_guide_weight,
     }
 
     def params(mu: jax.Array) -> Params:

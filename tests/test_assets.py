@@ -145,6 +145,9 @@ def test_robot_spec_trunk_box_matches_the_model(model):
     assert trunk.type[0] == mujoco.mjtGeom.mjGEOM_BOX
     np.testing.assert_allclose(trunk.size, GO1.trunk_half_sizes)
     assert GO1_PLANAR.trunk_half_sizes == GO1.trunk_half_sizes  # the same trunk body file
+    for leg in ("FR", "FL", "RR", "RL"):  # the hips, ahead of and behind the centre
+        sign = 1.0 if leg[0] == "F" else -1.0
+        assert model.body(f"{leg}_hip").pos[0] == pytest.approx(sign * GO1.hip_offset_x)
 
 
 def test_actuators_and_joints(model):

@@ -82,6 +82,7 @@ def test_target_height_is_an_option():
         "touch_cost": RJ.TOUCH_COST,
         "contact_cost": RJ.CONTACT_COST,
         "touch_ends": 1.0,
+        "rear_guide_weight": RJ.REAR_GUIDE_WEIGHT,
     }
     task = get_task("running_jump", {"obstacle_height": 0.5})
     assert float(task.params(jnp.float32(1.0)).obstacle_height) == pytest.approx(0.5)
@@ -119,6 +120,37 @@ def test_deviation_from_the_guide_is_penalised_quadratically():
     assert parts(robot(x=RJ.OBSTACLE_X, z=0.28), mu=0.0)["trajectory_deviation_l2"] == (
         pytest.approx(0.0, abs=1e-9)
     )
+
+
+def test_the_rear_guide_term_wants_the_trunk_pitched_with_the_guide():
+    """Over the obstacle's peak a level trunk has its hind hips on the guide; past the peak,
+    where the guide falls, the nose must go down for them to stay on it; off by default."""
+    rear = get_task("running_jump", {"rear_guide_weight": 40.0})
+
+    def cost(r) -> float:
+        return term_of(rear, r, "rear_trajectory_deviation_l2")
+
+    peak = 0.40 + RJ.JUMP_CLEARANCE
+    hip = RJ.GO1.hip_offset_x
+    level = robot(x=RJ.OBSTACLE_X + hip, z=peak)  # the hind hips right over the obstacle
+    np.testing.assert_allclose(RJ.rear_point(level), [RJ.OBSTACLE_X, 0.0, peak], atol=1e-6)
+    assert cost(level) == pytest.approx(0.0, abs=1e-7)
+    # nose up 40 deg there: the hind hips 0.188 sin 40 = 12 cm under the guide
+    nose_up = robot(x=RJ.OBSTACLE_X + hip, z=peak, pitch=-np.radians(40.0))
+    drop = hip * np.sin(np.radians(40.0))
+    assert RJ.rear_point(nose_up)[2] == pytest.approx(peak - drop, abs=1e-6)
+    rear_x = float(RJ.rear_point(nose_up)[0])
+    off = peak - drop - float(RJ.guide_height(0.40, rear_x))
+    assert cost(nose_up) == pytest.approx(-40.0 * off**2 * DT, rel=1e-4)
+    assert cost(nose_up) < -40.0 * 0.1**2 * DT  # more than 10 cm off
+    # a trunk on the falling guide: nose down costs less than level or nose up
+    x = RJ.OBSTACLE_X + 0.45
+    z = float(RJ.guide_height(0.40, x))
+    costs = [cost(robot(x=x, z=z, pitch=np.radians(deg))) for deg in (30.0, 0.0, -30.0)]
+    assert costs[0] > costs[1] > costs[2]
+    assert "rear_trajectory_deviation_l2" not in parts(nose_up)  # the default leaves it out
+    with pytest.raises(ValueError, match="rear_guide_weight must be in"):
+        get_task("running_jump", {"rear_guide_weight": -1.0})
 
 
 def test_touching_the_obstacle_is_penalised_and_the_floor_is_not():
