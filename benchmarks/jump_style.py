@@ -15,6 +15,10 @@ rolls out a run's policy (its mode) at a given mu on the CPU and reports, per ep
   went into it; near 0: it grazed it);
 - `nose_up_deg_at_lowest_hind_point`: the trunk's pitch at that lowest point's step (a
   trunk still nose up there holds the hind legs low);
+- `guide_cost` (`guide_cost_near`: within 0.6 m of the hurdle): the guide term's cost at
+  weight 20 for the trunk's centre and its rear end, the hind hips (the task's
+  `rear_trajectory_deviation_l2`): the centre's cannot tell a trunk still nose up over the
+  hurdle from one pitched over; the rear's can;
 - `success`, `touched_by_hind_legs`: the task's own detectors.
 
     python benchmarks/jump_style.py RUN_DIR [--best] [--mu 0.9 1.0] [--episodes 8]
@@ -38,11 +42,15 @@ from mjx_skills import checkpoint  # noqa: E402
 from mjx_skills.evaluate import load_run  # noqa: E402
 from mjx_skills.render import episode_qpos, rollout  # noqa: E402
 from mjx_skills.robot import HIND_LEGS  # noqa: E402
+from mjx_skills.task import CONTROL_DT  # noqa: E402
 from mjx_skills.train import RunDirError  # noqa: E402
 from tasks import running_jump as rj  # noqa: E402
 
 ON_FLOOR = 0.005  # m: a foot sphere's bottom this close to the floor counts as on it
 AXIS_SAMPLES = np.linspace(-1.0, 1.0, 11)  # points along a calf capsule's axis
+GUIDE_WEIGHT = 20.0  # the centre's guide term's weight (rj.WEIGHTS, sign-free)
+NEAR = 0.6  # m: guide_cost_near counts steps with the trunk's centre this close to the hurdle
+REAR_HIPS = ("RR_hip", "RL_hip")  # bodies: the trunk's rear end is their midpoint
 
 
 def nose_up_pitch(quat: np.ndarray) -> float:
@@ -64,6 +72,25 @@ def geom_points(model: mujoco.MjModel, data: mujoco.MjData, geom: int) -> np.nda
     return centre + AXIS_SAMPLES[:, None] * axis
 
 
+def rear_end(model: mujoco.MjModel, data: mujoco.MjData) -> np.ndarray:
+    """[3] world position of the trunk's rear end, the midpoint of the hind hips (after
+    mj_kinematics): the point rj.rear_point computes from the trunk's pose."""
+    ids = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, b) for b in REAR_HIPS]
+    return data.xpos[ids].mean(axis=0)
+
+
+def guide_cost(height: float, centre: np.ndarray, rear: np.ndarray, near: np.ndarray) -> dict:
+    """{"centre", "rear"}: the guide term's cost at GUIDE_WEIGHT, summed over the steps
+    where `near` ([T] bool) holds, of the trunk's centre and rear end ([T, 3] each), each
+    against the guide at its own forward position."""
+    cost = {}
+    for name, pos in (("centre", centre), ("rear", rear)):
+        guide = np.asarray(rj.guide_height(height, pos[:, 0]), np.float64)
+        dev = np.square(pos[:, 2] - guide)
+        cost[name] = round(float(GUIDE_WEIGHT * CONTROL_DT * dev[near].sum()), 4)
+    return cost
+
+
 def episode_style(model: mujoco.MjModel, qpos: np.ndarray, height: float) -> dict:
     """The style numbers of one episode's qpos trajectory over a hurdle of `height`."""
     data = mujoco.MjData(model)
@@ -78,9 +105,11 @@ def episode_style(model: mujoco.MjModel, qpos: np.ndarray, height: float) -> dic
     max_pitch, at_knot = -np.inf, None
     clearance = {"foot": np.inf, "calf": np.inf}
     pitch_at_lowest = None  # the trunk's pitch when a hind part was lowest over the hurdle
-    for q in qpos:
+    rear = np.zeros((len(qpos), 3))  # the trunk's rear end at each step
+    for t, q in enumerate(qpos):
         data.qpos[:] = q
         mujoco.mj_kinematics(model, data)
+        rear[t] = rear_end(model, data)
         trunk_x, trunk_z = float(q[0]), float(q[2])
         if trunk_x < rj.OBSTACLE_X:
             max_pitch = max(max_pitch, nose_up_pitch(q[3:7]))
@@ -103,6 +132,8 @@ def episode_style(model: mujoco.MjModel, qpos: np.ndarray, height: float) -> dic
                 if lowest < min(clearance.values()):
                     pitch_at_lowest = nose_up_pitch(q[3:7])
                 clearance[part] = min(clearance[part], lowest)
+    centre = np.asarray(qpos, np.float64)[:, :3]
+    near = np.abs(centre[:, 0] - rj.OBSTACLE_X) <= NEAR
     return {
         "max_nose_up_deg": round(float(np.degrees(max_pitch)), 1),
         "trunk_z_at_guide_knot": at_knot,
@@ -111,6 +142,8 @@ def episode_style(model: mujoco.MjModel, qpos: np.ndarray, height: float) -> dic
         if pitch_at_lowest is None
         else round(float(np.degrees(pitch_at_lowest)), 1),
         "hind_calf_clearance": None if np.isinf(clearance["calf"]) else round(clearance["calf"], 3),
+        "guide_cost": guide_cost(height, centre, rear, np.ones(len(centre), bool)),
+        "guide_cost_near": guide_cost(height, centre, rear, near),
     }
 
 
@@ -142,6 +175,10 @@ def measure(run_dir: pathlib.Path, best: bool, mu: float, episodes: int) -> dict
         "median_max_nose_up_deg": float(np.median(pitches)),
         "median_hind_foot_clearance_m": float(np.median(clear)) if clear else None,
         "median_hind_calf_clearance_m": float(np.median(calf)) if calf else None,
+        **{
+            f"median_guide_cost_{k}": round(float(np.median([r["guide_cost"][k] for r in rows])), 4)
+            for k in ("centre", "rear")
+        },
         "success_rate": float(np.mean([r["success"] for r in rows])),
     }
 
@@ -166,7 +203,9 @@ def main() -> None:
             f"mu {r['mu']:.2f} ({r['obstacle_height_m']} m): success {r['success_rate']:.2f}, "
             f"nose up {r['median_max_nose_up_deg']} deg, hind-foot clearance "
             f"{r['median_hind_foot_clearance_m']} m, hind-calf clearance "
-            f"{r['median_hind_calf_clearance_m']} m (medians of {len(r['episodes'])})"
+            f"{r['median_hind_calf_clearance_m']} m, guide cost centre "
+            f"{r['median_guide_cost_centre']} rear {r['median_guide_cost_rear']} "
+            f"(medians of {len(r['episodes'])})"
         )
     if args.out:
         args.out.write_text(json.dumps(results, indent=2) + "\n")

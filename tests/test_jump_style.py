@@ -9,6 +9,9 @@ import mujoco
 import numpy as np
 import pytest
 from bench_scripts import benchmark_script
+from helpers import hand_robot
+
+from tasks import running_jump as rj
 
 jump_style = benchmark_script("jump_style")
 ASSET = "assets/scene_obstacle.xml"
@@ -74,6 +77,44 @@ def test_a_trajectory_that_never_reaches_the_hurdle_has_no_clearance(model):
     assert style["hind_foot_clearance"] is None
     assert style["hind_calf_clearance"] is None
     assert style["trunk_z_at_guide_knot"] is None
+
+
+def test_a_level_trunk_on_the_guide_far_from_the_hurdle_costs_nothing(model):
+    # the guide is flat at the running height more than 0.9 m before the hurdle: a level
+    # trunk there, centre and hind hips, sits on it
+    qpos = np.repeat(np.array(model.keyframe("home").qpos)[None], 71, axis=0)
+    qpos[:, 0] = np.linspace(0.0, rj.OBSTACLE_X + rj.KNOTS_X[0], 71)  # up to the first knot
+    qpos[:, 2] = rj.RUN_HEIGHT
+    style = jump_style.episode_style(model, qpos, 0.4)
+    assert style["guide_cost"] == pytest.approx({"centre": 0.0, "rear": 0.0}, abs=1e-6)
+    assert style["guide_cost_near"] == {"centre": 0.0, "rear": 0.0}  # no step near it
+
+
+def test_the_rear_cost_of_a_nose_up_trunk_at_the_guides_peak(model):
+    height, steps, deg = 0.4, 100, 40.0
+    peak = float(rj.guide_height(height, rj.OBSTACLE_X))
+    qpos = np.repeat(np.array(model.keyframe("home").qpos)[None], steps, axis=0)
+    qpos[:, 0], qpos[:, 2], qpos[:, 3:7] = rj.OBSTACLE_X, peak, pitched(deg)
+    # the hind hips, 0.1881 m behind the centre, pitched 40 deg nose up: lower and nearer
+    a = math.radians(deg)
+    rear_x = rj.OBSTACLE_X - rj.GO1.hip_offset_x * math.cos(a)
+    rear_z = peak - rj.GO1.hip_offset_x * math.sin(a)
+    dz = rear_z - float(rj.guide_height(height, rear_x))
+    style = jump_style.episode_style(model, qpos, height)
+    expected = steps * 20 * 0.01 * dz**2  # the same cost at each of its steps
+    assert expected > 0.1
+    assert style["guide_cost"]["rear"] == pytest.approx(expected, abs=1e-4)
+    assert style["guide_cost"]["centre"] == pytest.approx(0.0, abs=1e-4)
+    assert style["guide_cost_near"] == style["guide_cost"]  # every step is over the hurdle
+    # the rear end read off the hips' bodies is the task's rear_point (pitch > 0 there is
+    # nose down)
+    data = mujoco.MjData(model)
+    data.qpos[:] = qpos[0]
+    mujoco.mj_kinematics(model, data)
+    rear = jump_style.rear_end(model, data)
+    assert rear == pytest.approx([rear_x, 0.0, rear_z], abs=1e-6)
+    robot = hand_robot(x=rj.OBSTACLE_X, z=peak, pitch=-a)
+    assert rear == pytest.approx(np.asarray(rj.rear_point(robot)), abs=1e-5)
 
 
 def test_a_missing_run_dir_is_one_line_and_exit_2(tmp_path, monkeypatch, capsys):
