@@ -96,10 +96,15 @@ TOUCH_ENDS = True
 # 1000 episodes (a5f4e10) was nose down 28-52 deg when its hind legs crossed it and its
 # hind calves passed 3-5 cm over, while the other (7a95487) was still 38-43 deg nose up
 # there and caught 0.40 m with them in every episode (jump_style_running_jump.json). The
-# centre's term cannot tell them apart: at 0.355 m, where both clear, it cost 0.43 and
-# 0.45 of the return; the rear end's at the same weight cost 0.34 and 0.47, most of the
-# difference within 0.6 m of the hurdle (benchmarks/results/NOTES.md). Untested in
-# training on a GPU, so off by default.
+# centre's term cannot tell them apart: where both clear it cost 0.45 of the return for
+# each; the rear end's at the same weight cost 0.37 and 0.47, most of the difference
+# within 0.6 m of the hurdle (jump_style_rear_guide.json). Trained at 40 on an H200 for
+# 15 min (042e09c, seed 0), it did lift the hind legs: their touches fell from 8-11 % of
+# training episodes per height above 0.29 m to 2-4 %, and the mode went over 0.355 m
+# nose down with its hind calves 6-7 cm clear. But the trunk took their place (3-15 % per
+# height; at 0.40 m the mode's trunk caught the hurdle in 93.5 % of 1000 episodes), the
+# success per height stayed 0.70-0.81, under the rule's 0.85, and mu 0.9 came at 14.6
+# min against 12.9 without (skills.json running_jump). So off by default.
 REAR_GUIDE_WEIGHT = 0.0
 
 # the pairs of assets/scene_obstacle.xml the task reads, in this order
