@@ -13,6 +13,10 @@ rolls out a run's policy (its mode) at a given mu on the CPU and reports, per ep
 - `hind_foot_clearance`, `hind_calf_clearance`: the lowest point of a hind foot (sphere) or
   calf (capsule) above the hurdle's top while that part is over the hurdle (negative: it
   went into it; near 0: it grazed it);
+- `trunk_clearance`: the lowest point of the trunk's box above the hurdle's top while that
+  point is over the hurdle (what catches it once the hind legs are lifted);
+  clearances are read at the control steps (100 Hz) and contacts at the physics steps
+  (400 Hz), so a few mm here can be a touch in between;
 - `nose_up_deg_at_lowest_hind_point`: the trunk's pitch at that lowest point's step (a
   trunk still nose up there holds the hind legs low);
 - `guide_cost` (`guide_cost_near`: within 0.6 m of the hurdle): the guide term's cost at
@@ -48,6 +52,7 @@ from tasks import running_jump as rj  # noqa: E402
 
 ON_FLOOR = 0.005  # m: a foot sphere's bottom this close to the floor counts as on it
 AXIS_SAMPLES = np.linspace(-1.0, 1.0, 11)  # points along a calf capsule's axis
+EDGE_SAMPLES = 26  # points along each long edge of the trunk's box (1 cm apart)
 GUIDE_WEIGHT = 20.0  # the centre's guide term's weight (rj.WEIGHTS, sign-free)
 NEAR = 0.6  # m: guide_cost_near counts steps with the trunk's centre this close to the hurdle
 REAR_HIPS = ("RR_hip", "RL_hip")  # bodies: the trunk's rear end is their midpoint
@@ -70,6 +75,27 @@ def geom_points(model: mujoco.MjModel, data: mujoco.MjData, geom: int) -> np.nda
         return centre[None]
     axis = data.geom_xmat[geom].reshape(3, 3)[:, 2] * model.geom_size[geom][1]
     return centre + AXIS_SAMPLES[:, None] * axis
+
+
+def box_edge_points(model: mujoco.MjModel, data: mujoco.MjData, geom: int) -> np.ndarray:
+    """[4 * k, 3] world points along a box geom's four edges parallel to its x axis (the
+    trunk's long edges, corners included): the trunk is five times as long as the hurdle is
+    deep, so it can lie across it with no corner over it."""
+    half = model.geom_size[geom]
+    along = np.linspace(-1.0, 1.0, EDGE_SAMPLES)
+    local = np.array(
+        [[x * half[0], y * half[1], z * half[2]] for y in (-1, 1) for z in (-1, 1) for x in along]
+    )
+    return data.geom_xpos[geom] + local @ data.geom_xmat[geom].reshape(3, 3).T
+
+
+def lowest_over(points: np.ndarray, radius: float, height: float) -> float | None:
+    """The lowest of `points` ([k, 3], each taken with `radius`) above a hurdle of `height`,
+    among those over it; None where none is."""
+    front_face = rj.OBSTACLE_X - rj.OBSTACLE_HALF_SIZE[0]
+    back_face = rj.OBSTACLE_X + rj.OBSTACLE_HALF_SIZE[0]
+    over = (points[:, 0] >= front_face - radius) & (points[:, 0] <= back_face + radius)
+    return float(points[over, 2].min()) - radius - height if over.any() else None
 
 
 def rear_end(model: mujoco.MjModel, data: mujoco.MjData) -> np.ndarray:
@@ -99,11 +125,11 @@ def episode_style(model: mujoco.MjModel, qpos: np.ndarray, height: float) -> dic
         for leg in HIND_LEGS
         for part in ("foot", "calf")
     }
-    front_face = rj.OBSTACLE_X - rj.OBSTACLE_HALF_SIZE[0]
-    back_face = rj.OBSTACLE_X + rj.OBSTACLE_HALF_SIZE[0]
+    trunk = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, rj.GO1.trunk_geom)
     knot_x = rj.OBSTACLE_X + rj.KNOTS_X[1]
     max_pitch, at_knot = -np.inf, None
     clearance = {"foot": np.inf, "calf": np.inf}
+    trunk_clearance = np.inf
     pitch_at_lowest = None  # the trunk's pitch when a hind part was lowest over the hurdle
     rear = np.zeros((len(qpos), 3))  # the trunk's rear end at each step
     for t, q in enumerate(qpos):
@@ -123,12 +149,12 @@ def episode_style(model: mujoco.MjModel, qpos: np.ndarray, height: float) -> dic
                 "guide_z": round(float(rj.guide_height(height, trunk_x)), 3),
                 "hind_feet_on_floor": bool(min(foot_bottoms) < ON_FLOOR),
             }
+        trunk_lowest = lowest_over(box_edge_points(model, data, trunk), 0.0, height)
+        if trunk_lowest is not None:
+            trunk_clearance = min(trunk_clearance, trunk_lowest)
         for (_, part), g in geom.items():
-            radius = model.geom_size[g][0]
-            points = geom_points(model, data, g)
-            over = (points[:, 0] >= front_face - radius) & (points[:, 0] <= back_face + radius)
-            if over.any():
-                lowest = float(points[over, 2].min()) - radius - height
+            lowest = lowest_over(geom_points(model, data, g), model.geom_size[g][0], height)
+            if lowest is not None:
                 if lowest < min(clearance.values()):
                     pitch_at_lowest = nose_up_pitch(q[3:7])
                 clearance[part] = min(clearance[part], lowest)
@@ -142,9 +168,16 @@ def episode_style(model: mujoco.MjModel, qpos: np.ndarray, height: float) -> dic
         if pitch_at_lowest is None
         else round(float(np.degrees(pitch_at_lowest)), 1),
         "hind_calf_clearance": None if np.isinf(clearance["calf"]) else round(clearance["calf"], 3),
+        "trunk_clearance": None if np.isinf(trunk_clearance) else round(trunk_clearance, 3),
         "guide_cost": guide_cost(height, centre, rear, np.ones(len(centre), bool)),
         "guide_cost_near": guide_cost(height, centre, rear, near),
     }
+
+
+def median(values: list[float], digits: int = 4) -> float | None:
+    """The median, rounded (the values are rounded already: this keeps float noise out of
+    the printed line); None for no values."""
+    return round(float(np.median(values)), digits) if values else None
 
 
 def measure(run_dir: pathlib.Path, best: bool, mu: float, episodes: int) -> dict:
@@ -165,6 +198,7 @@ def measure(run_dir: pathlib.Path, best: bool, mu: float, episodes: int) -> dict
     pitches = [r["max_nose_up_deg"] for r in rows]
     clear = [r["hind_foot_clearance"] for r in rows if r["hind_foot_clearance"] is not None]
     calf = [r["hind_calf_clearance"] for r in rows if r["hind_calf_clearance"] is not None]
+    trunk = [r["trunk_clearance"] for r in rows if r["trunk_clearance"] is not None]
     return {
         "run": str(run_dir),
         "checkpoint": int(step),
@@ -172,11 +206,12 @@ def measure(run_dir: pathlib.Path, best: bool, mu: float, episodes: int) -> dict
         "mu": mu,
         "obstacle_height_m": round(height, 3),
         "episodes": rows,
-        "median_max_nose_up_deg": float(np.median(pitches)),
-        "median_hind_foot_clearance_m": float(np.median(clear)) if clear else None,
-        "median_hind_calf_clearance_m": float(np.median(calf)) if calf else None,
+        "median_max_nose_up_deg": median(pitches, 2),
+        "median_hind_foot_clearance_m": median(clear),
+        "median_hind_calf_clearance_m": median(calf),
+        "median_trunk_clearance_m": median(trunk),
         **{
-            f"median_guide_cost_{k}": round(float(np.median([r["guide_cost"][k] for r in rows])), 4)
+            f"median_guide_cost_{k}": median([r["guide_cost"][k] for r in rows])
             for k in ("centre", "rear")
         },
         "success_rate": float(np.mean([r["success"] for r in rows])),
@@ -203,7 +238,8 @@ def main() -> None:
             f"mu {r['mu']:.2f} ({r['obstacle_height_m']} m): success {r['success_rate']:.2f}, "
             f"nose up {r['median_max_nose_up_deg']} deg, hind-foot clearance "
             f"{r['median_hind_foot_clearance_m']} m, hind-calf clearance "
-            f"{r['median_hind_calf_clearance_m']} m, guide cost centre "
+            f"{r['median_hind_calf_clearance_m']} m, trunk clearance "
+            f"{r['median_trunk_clearance_m']} m, guide cost centre "
             f"{r['median_guide_cost_centre']} rear {r['median_guide_cost_rear']} "
             f"(medians of {len(r['episodes'])})"
         )

@@ -72,10 +72,32 @@ def test_a_nose_up_trunk_holds_the_hind_legs_lower(model):
     assert drop == pytest.approx(0.061, abs=0.003)
 
 
+def test_the_trunk_clears_by_its_lowest_point(model):
+    # level and lifted 0.5 m, the box's bottom (0.057 m under its centre) passes 0.5 +
+    # home's trunk height - 0.057 - 0.3 over a 0.3 m hurdle; pitched 40 deg nose up its
+    # rear bottom corner drops 0.125 sin 40 + 0.057 (cos 40 - 1) lower
+    z0 = float(model.keyframe("home").qpos[2])
+    level = jump_style.episode_style(model, sliding_home_pose(model, 0.5), 0.3)
+    assert level["trunk_clearance"] == pytest.approx(z0 + 0.5 - 0.057 - 0.3, abs=1e-3)
+    rearing = jump_style.episode_style(model, sliding_home_pose(model, 0.5, 40.0), 0.3)
+    a = math.radians(40.0)
+    drop = 0.125 * math.sin(a) + 0.057 * (math.cos(a) - 1.0)
+    assert level["trunk_clearance"] - rearing["trunk_clearance"] == pytest.approx(drop, abs=1e-3)
+    assert jump_style.episode_style(model, sliding_home_pose(model, 0.0), 0.3)[
+        "trunk_clearance"
+    ] == pytest.approx(z0 - 0.057 - 0.3, abs=1e-3)  # at rest the box is under the top
+    # lying across the hurdle, no corner over it: its bottom edge still is
+    across = sliding_home_pose(model, 0.5)
+    across[:, 0] = rj.OBSTACLE_X
+    style = jump_style.episode_style(model, across, 0.3)
+    assert style["trunk_clearance"] == pytest.approx(z0 + 0.5 - 0.057 - 0.3, abs=1e-3)
+
+
 def test_a_trajectory_that_never_reaches_the_hurdle_has_no_clearance(model):
     style = jump_style.episode_style(model, sliding_home_pose(model, 0.5)[:50], 0.3)
     assert style["hind_foot_clearance"] is None
     assert style["hind_calf_clearance"] is None
+    assert style["trunk_clearance"] is None
     assert style["trunk_z_at_guide_knot"] is None
 
 
