@@ -14,8 +14,12 @@ os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "0")
 import jax  # noqa: E402
 import pytest  # noqa: E402
 
+from mjx_skills.config import PRESETS, TrainConfig, override  # noqa: E402
 from mjx_skills.env import Env, EnvConfig  # noqa: E402
 from mjx_skills.tasks import get_task  # noqa: E402
+from mjx_skills.train import Run  # noqa: E402
+
+TINY_ITERATIONS = 6  # the `cfg` fixture's run length
 
 
 @pytest.fixture(scope="session")
@@ -36,3 +40,24 @@ def env_step(locomotion_env):
     Compiled once per batch size; keep the batch size (and float32 mu) fixed to reuse it.
     """
     return jax.jit(locomotion_env.step_batch)
+
+
+@pytest.fixture(scope="session")
+def cfg() -> TrainConfig:
+    """The tiny preset (16 envs, unroll 16, 2 minibatches, 2 epochs, 4 eval envs) for
+    6 iterations, a checkpoint every 2, evaluation only at the end. Session-wide: the test
+    files that train it on one worker share its compiled iteration (`Run.build`'s cache)."""
+    base = PRESETS["tiny"]
+    assert (base.ppo.num_envs, base.ppo.unroll_length, base.eval_envs) == (16, 16, 4)
+    return override(
+        base,
+        total_steps=TINY_ITERATIONS * base.ppo.env_steps_per_iteration,
+        eval_every=0,
+        checkpoint_every=2,
+    )
+
+
+@pytest.fixture(scope="session")
+def template(cfg: TrainConfig):
+    """The initial training state of `cfg` (seed 0): a restore template and a start."""
+    return Run.build(cfg).initial_state()
