@@ -534,11 +534,12 @@ def test_a_noise_curve_recovers_the_mode_as_the_noise_goes_to_zero(run_a, tmp_pa
     fresh policy's std is ~0.7) gives others. Bad input gets one line, exit 2, no file."""
     noise_curve = benchmark_script("noise_curve")
     out = tmp_path / "curve.json"
-    argv = [str(run_a), "--episodes", "4", "--caps", "1e-6", "--scales", "1e-6", "--out", str(out)]
+    # 8 episodes, as `eval --episodes 8` below: the mode and sampled arms compile what it does
+    argv = [str(run_a), "--episodes", "8", "--caps", "1e-6", "--scales", "1e-6", "--out", str(out)]
     with mock.patch.object(sys, "argv", ["noise_curve.py", *argv]):
         noise_curve.main()
     result = json.loads(out.read_text())
-    assert (result["checkpoint"], result["mu"], result["episodes"]) == (ITERATIONS, 0.0, 4)
+    assert (result["checkpoint"], result["mu"], result["episodes"]) == (ITERATIONS, 0.0, 8)
     arms = {row["arm"]: row for row in result["arms"]}
     assert [(r["arm"], r["value"]) for r in result["arms"]] == [
         ("mode", None),
@@ -1077,12 +1078,12 @@ def test_best_checkpoint_is_the_highest_target_score_and_survives_resume(
 
     from mjx_skills.cli import main
 
-    monkeypatch.undo()  # real evaluations from here
-    assert main(["eval", str(again), "--best", "--episodes", "4"]) == 0
+    monkeypatch.undo()  # real evaluations from here (8 episodes: the evaluator compiled above)
+    assert main(["eval", str(again), "--best", "--episodes", "8"]) == 0
     assert "best checkpoint 5: success" in capsys.readouterr().out
     result = json.loads((again / "eval_best.json").read_text())
     assert result["checkpoint"] == 5 and result["best"] is True
     shutil.rmtree(again / checkpoint.BEST_DIR)
-    assert main(["eval", str(again), "--best", "--episodes", "4"]) == 2
+    assert main(["eval", str(again), "--best", "--episodes", "8"]) == 2
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and "no checkpoint in" in err and "best" in err
