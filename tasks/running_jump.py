@@ -91,7 +91,7 @@ CONTACT_COST = 10.0
 # _touch_ends_from_scratch).
 TOUCH_ENDS = True
 # The weight of the rear guide term (return units per m^2 per s; the `rear_guide_weight`
-# option; the centre's term is -20). Both 15-min GPU runs that reached 0.36 m reared
+# option; the centre's term is -20). Both GPU runs that reached 0.36 m (14-15 min) reared
 # 45-55 deg before the hurdle; the one whose best checkpoint cleared 0.40 m in 79 % of
 # 1000 episodes (a5f4e10) was nose down 28-52 deg when its hind legs crossed it and its
 # hind calves passed 3-5 cm over, while the other (7a95487) was still 38-43 deg nose up

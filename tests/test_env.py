@@ -22,7 +22,7 @@ from mjx_skills.env import (
     observation_layout,
     observe,
 )
-from mjx_skills.robot import RobotState, robot_state, rotate_inverse
+from mjx_skills.robot import RobotState, robot_state, rotate, rotate_inverse
 from mjx_skills.tasks import get_task
 from mjx_skills.tasks import locomotion as loco
 
@@ -481,6 +481,19 @@ def test_rotate_inverse_matches_mujoco():
         mujoco.mju_rotVecQuat(expected, v, qinv)
         got = rotate_inverse(jnp.asarray(q, jnp.float32), jnp.asarray(v, jnp.float32))
         np.testing.assert_allclose(np.asarray(got), expected, atol=1e-5)
+
+
+def test_rotate_matches_mujoco_and_undoes_rotate_inverse():
+    rng = np.random.default_rng(3)
+    for _ in range(5):
+        q = rng.normal(size=4)
+        q /= np.linalg.norm(q)
+        v = rng.normal(size=3)
+        expected = np.zeros(3)
+        mujoco.mju_rotVecQuat(expected, v, q)
+        qj, vj = jnp.asarray(q, jnp.float32), jnp.asarray(v, jnp.float32)
+        np.testing.assert_allclose(np.asarray(rotate(qj, vj)), expected, atol=1e-5)
+        np.testing.assert_allclose(np.asarray(rotate(qj, rotate_inverse(qj, vj))), v, atol=1e-5)
 
 
 def test_robot_state_frames(locomotion_env):
