@@ -470,29 +470,19 @@ def test_gravity_rolled_90_degrees():
     np.testing.assert_allclose(np.asarray(g), [0.0, -1.0, 0.0], atol=1e-6)
 
 
-def test_rotate_inverse_matches_mujoco():
+def test_rotate_and_rotate_inverse_match_mujoco_and_undo_each_other():
     rng = np.random.default_rng(2)
     for _ in range(5):
         q = rng.normal(size=4)
         q /= np.linalg.norm(q)
         v = rng.normal(size=3)
-        qinv, expected = np.zeros(4), np.zeros(3)
+        qinv, to_world, to_body = np.zeros(4), np.zeros(3), np.zeros(3)
         mujoco.mju_negQuat(qinv, q)
-        mujoco.mju_rotVecQuat(expected, v, qinv)
-        got = rotate_inverse(jnp.asarray(q, jnp.float32), jnp.asarray(v, jnp.float32))
-        np.testing.assert_allclose(np.asarray(got), expected, atol=1e-5)
-
-
-def test_rotate_matches_mujoco_and_undoes_rotate_inverse():
-    rng = np.random.default_rng(3)
-    for _ in range(5):
-        q = rng.normal(size=4)
-        q /= np.linalg.norm(q)
-        v = rng.normal(size=3)
-        expected = np.zeros(3)
-        mujoco.mju_rotVecQuat(expected, v, q)
+        mujoco.mju_rotVecQuat(to_body, v, qinv)
+        mujoco.mju_rotVecQuat(to_world, v, q)
         qj, vj = jnp.asarray(q, jnp.float32), jnp.asarray(v, jnp.float32)
-        np.testing.assert_allclose(np.asarray(rotate(qj, vj)), expected, atol=1e-5)
+        np.testing.assert_allclose(np.asarray(rotate_inverse(qj, vj)), to_body, atol=1e-5)
+        np.testing.assert_allclose(np.asarray(rotate(qj, vj)), to_world, atol=1e-5)
         np.testing.assert_allclose(np.asarray(rotate(qj, rotate_inverse(qj, vj))), v, atol=1e-5)
 
 
