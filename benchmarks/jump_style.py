@@ -20,7 +20,7 @@ rolls out a run's policy (its mode) at a given mu on the CPU and reports, per ep
 - `nose_up_deg_at_lowest_hind_point`: the trunk's pitch at that lowest point's step (a
   trunk still nose up there holds the hind legs low);
 - `guide_cost` (`guide_cost_near`: within 0.6 m of the hurdle): the guide term's cost at
-  weight 20 for the trunk's centre and its rear end, the hind hips (the task's
+  its default weight (20) for the trunk's centre and its rear end, the hind hips (the task's
   `rear_trajectory_deviation_l2`): the centre's cannot tell a trunk still nose up over the
   hurdle from one pitched over; the rear's can;
 - `success`, `touched_by_hind_legs`: the task's own detectors.
@@ -53,7 +53,6 @@ from tasks import running_jump as rj  # noqa: E402
 ON_FLOOR = 0.005  # m: a foot sphere's bottom this close to the floor counts as on it
 AXIS_SAMPLES = np.linspace(-1.0, 1.0, 11)  # points along a calf capsule's axis
 EDGE_SAMPLES = 26  # points along each long edge of the trunk's box (1 cm apart)
-GUIDE_WEIGHT = 20.0  # the centre's guide term's weight (rj.WEIGHTS, sign-free)
 NEAR = 0.6  # m: guide_cost_near counts steps with the trunk's centre this close to the hurdle
 REAR_HIPS = ("RR_hip", "RL_hip")  # bodies: the trunk's rear end is their midpoint
 
@@ -106,14 +105,14 @@ def rear_end(model: mujoco.MjModel, data: mujoco.MjData) -> np.ndarray:
 
 
 def guide_cost(height: float, centre: np.ndarray, rear: np.ndarray, near: np.ndarray) -> dict:
-    """{"centre", "rear"}: the guide term's cost at GUIDE_WEIGHT, summed over the steps
-    where `near` ([T] bool) holds, of the trunk's centre and rear end ([T, 3] each), each
-    against the guide at its own forward position."""
+    """{"centre", "rear"}: the guide term's cost at the task's default weight
+    (rj.GUIDE_WEIGHT), summed over the steps where `near` ([T] bool) holds, of the trunk's
+    centre and rear end ([T, 3] each), each against the guide at its own forward position."""
     cost = {}
     for name, pos in (("centre", centre), ("rear", rear)):
         guide = np.asarray(rj.guide_height(height, pos[:, 0]), np.float64)
         dev = np.square(pos[:, 2] - guide)
-        cost[name] = round(float(GUIDE_WEIGHT * CONTROL_DT * dev[near].sum()), 4)
+        cost[name] = round(float(rj.GUIDE_WEIGHT * CONTROL_DT * dev[near].sum()), 4)
     return cost
 
 

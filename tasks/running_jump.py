@@ -90,8 +90,14 @@ CONTACT_COST = 10.0
 # GPU collapse traced; the CPU probes running_jump_raised_obstacle_touch_ends and
 # _touch_ends_from_scratch).
 TOUCH_ENDS = True
+# The weight of the centre's guide term (return units per m^2 per s; the `guide_weight`
+# option). Where the runs clear the hurdle it costs ~0.45 of a ~6 return
+# (jump_style_rear_guide.json). At 0.40 m the runs' trunks peak at 0.49-0.54 m where the
+# guide asks 0.65 m, and pass or graze the hurdle's top by under 1 cm: a heavier guide is
+# the untested lever for that margin.
+GUIDE_WEIGHT = 20.0
 # The weight of the rear guide term (return units per m^2 per s; the `rear_guide_weight`
-# option; the centre's term is -20). Both GPU runs that reached 0.36 m (14-15 min) reared
+# option; the centre's is GUIDE_WEIGHT). Both GPU runs that reached 0.36 m (14-15 min) reared
 # 45-55 deg before the hurdle; the one whose best checkpoint cleared 0.40 m in 79 % of
 # 1000 episodes (a5f4e10) was nose down 28-52 deg when its hind legs crossed it and its
 # hind calves passed 3-5 cm over, while the other (7a95487) was still 38-43 deg nose up
@@ -126,7 +132,7 @@ PART_MASKS = np.array(
 WEIGHTS = {
     "forward_velocity": 1.0,
     "joint_torque_l2": -2e-4,
-    "trajectory_deviation_l2": -20.0,
+    "trajectory_deviation_l2": -GUIDE_WEIGHT,
     "rear_trajectory_deviation_l2": -REAR_GUIDE_WEIGHT,
     "obstacle_contact": -CONTACT_COST,
     # Not among the paper's terms. At 0.1 a step alone, a toe clipping the obstacle cost
@@ -375,12 +381,14 @@ def make(
     contact_cost: float = CONTACT_COST,
     touch_ends: float = float(TOUCH_ENDS),
     rear_guide_weight: float = REAR_GUIDE_WEIGHT,
+    guide_weight: float = GUIDE_WEIGHT,
 ) -> Task:
     """The task with the obstacle's target height (m, at mu = 1), the cost of the
     episode's first contact with it (return units; 0 leaves the per-step cost alone), the
     cost of each second of contact (return units per s; 0 leaves the first contact's), and
     whether a touch ends the episode (1) or not (0; see TOUCH_ENDS), and the weight of the
-    rear end's distance from the guide (0 leaves it out; see REAR_GUIDE_WEIGHT)."""
+    rear end's distance from the guide (0 leaves it out; see REAR_GUIDE_WEIGHT), and that of the
+    centre's (see GUIDE_WEIGHT)."""
     top = 2 * OBSTACLE_HALF_SIZE[2]
     if not 0.0 < obstacle_height <= top:
         raise ValueError(f"obstacle_height must be in (0, {top:g}] m, got {obstacle_height}")
@@ -392,10 +400,13 @@ def make(
         raise ValueError(f"touch_ends must be 0 or 1, got {touch_ends}")
     if not 0.0 <= rear_guide_weight <= 1000.0:
         raise ValueError(f"rear_guide_weight must be in [0, 1000], got {rear_guide_weight}")
+    if not 0.0 <= guide_weight <= 1000.0:
+        raise ValueError(f"guide_weight must be in [0, 1000], got {guide_weight}")
     weights = WEIGHTS | {
         "obstacle_first_contact": -touch_cost / CONTROL_DT,
         "obstacle_contact": -contact_cost,
         "rear_trajectory_deviation_l2": -rear_guide_weight,
+        "trajectory_deviation_l2": -guide_weight,
     }
 
     def params(mu: jax.Array) -> Params:

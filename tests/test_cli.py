@@ -279,6 +279,7 @@ def test_tasks_json(capsys):
         "contact_cost": 10.0,
         "touch_ends": 1.0,
         "rear_guide_weight": 0.0,
+        "guide_weight": 20.0,
     }
     assert by_name["locomotion"]["options"] == {}
     assert (by_name["wall_backflip"]["recipes"], by_name["backflip"]["recipes"]) == (

@@ -83,6 +83,7 @@ def test_target_height_is_an_option():
         "contact_cost": RJ.CONTACT_COST,
         "touch_ends": 1.0,
         "rear_guide_weight": RJ.REAR_GUIDE_WEIGHT,
+        "guide_weight": RJ.GUIDE_WEIGHT,
     }
     task = get_task("running_jump", {"obstacle_height": 0.5})
     assert float(task.params(jnp.float32(1.0)).obstacle_height) == pytest.approx(0.5)
@@ -120,6 +121,20 @@ def test_deviation_from_the_guide_is_penalised_quadratically():
     assert parts(robot(x=RJ.OBSTACLE_X, z=0.28), mu=0.0)["trajectory_deviation_l2"] == (
         pytest.approx(0.0, abs=1e-9)
     )
+
+
+def test_the_guide_weight_is_an_option():
+    low = robot(x=RJ.OBSTACLE_X, z=0.40 + RJ.JUMP_CLEARANCE - 0.1)  # 10 cm under the guide
+    heavy = get_task("running_jump", {"guide_weight": 60.0})
+    assert term_of(heavy, low, "trajectory_deviation_l2") == pytest.approx(
+        -60.0 * 0.01 * DT, rel=1e-3
+    )
+    off = get_task("running_jump", {"guide_weight": 0.0})
+    p, m = off.params(jnp.float32(1.0)), off.init_memory()
+    _, terms = off.reward(low, jnp.zeros(12), jnp.zeros(12), p, m)
+    assert "trajectory_deviation_l2" not in terms  # a zero weight leaves the term out
+    with pytest.raises(ValueError, match="guide_weight must be in"):
+        get_task("running_jump", {"guide_weight": -1.0})
 
 
 def test_the_rear_guide_term_wants_the_trunk_pitched_with_the_guide():
