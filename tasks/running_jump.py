@@ -238,9 +238,15 @@ def place_obstacle(p: Params) -> tuple[jax.Array, jax.Array]:
     return pos[None, :], jnp.asarray([[1.0, 0.0, 0.0, 0.0]])
 
 
+def guide_deviation_l2(point: jax.Array, p: Params) -> jax.Array:
+    """Squared height of a world point ([3]) above or below the guide at its own forward
+    position: the trunk's centre and its rear end are held to the one guide."""
+    return jnp.square(point[2] - guide_height(p.obstacle_height, point[0]))
+
+
 # Reward terms: sign-free, named <quantity>[_<kernel>].
 def trajectory_deviation_l2(robot: RobotState, p: Params) -> jax.Array:
-    return jnp.square(robot.trunk_pos[2] - guide_height(p.obstacle_height, robot.trunk_pos[0]))
+    return guide_deviation_l2(robot.trunk_pos, p)
 
 
 def rear_point(robot: RobotState) -> jax.Array:
@@ -250,8 +256,7 @@ def rear_point(robot: RobotState) -> jax.Array:
 
 
 def rear_trajectory_deviation_l2(robot: RobotState, p: Params) -> jax.Array:
-    rear = rear_point(robot)
-    return jnp.square(rear[2] - guide_height(p.obstacle_height, rear[0]))
+    return guide_deviation_l2(rear_point(robot), p)
 
 
 def obstacle_contact_by_part(robot: RobotState, p: Params) -> jax.Array:
