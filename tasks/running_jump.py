@@ -397,16 +397,17 @@ def make(
     top = 2 * OBSTACLE_HALF_SIZE[2]
     if not 0.0 < obstacle_height <= top:
         raise ValueError(f"obstacle_height must be in (0, {top:g}] m, got {obstacle_height}")
-    if not 0.0 <= touch_cost <= 100.0:
-        raise ValueError(f"touch_cost must be in [0, 100], got {touch_cost}")
-    if not 0.0 <= contact_cost <= 1000.0:
-        raise ValueError(f"contact_cost must be in [0, 1000], got {contact_cost}")
+    costs = {
+        "touch_cost": (touch_cost, 100.0),
+        "contact_cost": (contact_cost, 1000.0),
+        "rear_guide_weight": (rear_guide_weight, 1000.0),
+        "guide_weight": (guide_weight, 1000.0),
+    }
+    for name, (value, high) in costs.items():
+        if not 0.0 <= value <= high:
+            raise ValueError(f"{name} must be in [0, {high:g}], got {value}")
     if touch_ends not in (0.0, 1.0):
         raise ValueError(f"touch_ends must be 0 or 1, got {touch_ends}")
-    if not 0.0 <= rear_guide_weight <= 1000.0:
-        raise ValueError(f"rear_guide_weight must be in [0, 1000], got {rear_guide_weight}")
-    if not 0.0 <= guide_weight <= 1000.0:
-        raise ValueError(f"guide_weight must be in [0, 1000], got {guide_weight}")
     weights = WEIGHTS | {
         "obstacle_first_contact": -touch_cost / CONTROL_DT,
         "obstacle_contact": -contact_cost,
