@@ -1,4 +1,5 @@
-"""Hand-built robot states for the task tests (no physics: each field set directly)."""
+"""Shared test helpers: hand-built robot states for the task tests (no physics: each field
+set directly), contact checks against MuJoCo C, and a silent progress printer."""
 
 from __future__ import annotations
 
@@ -60,3 +61,7 @@ def env_touching_pairs(env, physics, ctrl) -> set[str]:
 
     _, _, contacts = jax.jit(env.physics_step)(physics, ctrl)
     return {n for n, c in zip(env.task.contact_pairs, np.asarray(contacts), strict=True) if c}
+
+
+def quiet(_line: str) -> None:
+    """A `say` for training calls whose progress lines the test does not read."""

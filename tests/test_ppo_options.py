@@ -14,17 +14,13 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from helpers import quiet
 
 from mjx_skills import logs, ppo
 from mjx_skills.brax_parts import networks as ppo_networks
 from mjx_skills.config import override
 from mjx_skills.tasks import get_task
 from mjx_skills.train import Run, curriculum_row, train
-
-
-def quiet(_line: str) -> None:
-    pass
-
 
 # --- the curriculum ------------------------------------------------------------------------
 

@@ -36,6 +36,7 @@ import numpy as np
 import pytest
 from bench_scripts import benchmark_script
 from conftest import TINY_ITERATIONS
+from helpers import quiet
 
 from mjx_skills import checkpoint, logs, ppo, stages
 from mjx_skills.checkpoint import CheckpointError
@@ -61,10 +62,6 @@ pytestmark = pytest.mark.filterwarnings(
 
 ITERATIONS = TINY_ITERATIONS  # what the `cfg` fixture (conftest.py) trains
 VOLATILE = {"wall_s", "steps_per_s", "compile_s"}  # timings differ between runs
-
-
-def quiet(_line: str) -> None:
-    pass
 
 
 @pytest.fixture(scope="module")
