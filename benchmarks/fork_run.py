@@ -9,7 +9,7 @@ what a fork keeps and changes, and why):
                                         [--curriculum-metric landed_flip]
                                         [--curriculum-threshold 0.25]
                                         [--curriculum-window 4]
-                                        [--seed 1]
+                                        [--seed 1] [--curriculum-restart]
 """
 
 from __future__ import annotations
@@ -59,6 +59,11 @@ def main() -> None:
         metavar="W",
         help="episodes each decision pools, in units of num_envs",
     )
+    parser.add_argument(
+        "--curriculum-restart",
+        action=argparse.BooleanOptionalAction,
+        help="whether a move of mu restarts the episodes in progress (default: the source's)",
+    )
     parser.add_argument("--seed", type=int, help="draw the fork's randomness afresh from this seed")
     add_set_argument(parser, "a ppo.* or env.* field, e.g. ppo.max_action_std=0.3 (repeatable)")
     args = parser.parse_args()
@@ -81,6 +86,7 @@ def main() -> None:
                 args.curriculum_threshold,
                 args.curriculum_window,
                 args.seed,
+                restart=args.curriculum_restart,
             )
             print(json.dumps(started))
             return

@@ -179,6 +179,13 @@ def build_parser() -> argparse.ArgumentParser:
         help="episodes pooled per decision, per env (0: each iteration's; default: the task's)",
     )
     t.add_argument(
+        "--curriculum-restart",
+        action=argparse.BooleanOptionalAction,
+        dest="curriculum_restart",
+        help="a move of mu restarts the episodes in progress at the new mu, so the next "
+        "decision comes an episode sooner (default: the task's)",
+    )
+    t.add_argument(
         "--curriculum-retreat",
         type=_finite_float,
         dest="curriculum_retreat",
@@ -377,6 +384,7 @@ def _train_config(args):
         "curriculum_threshold": args.curriculum_threshold,
         "curriculum_step": args.curriculum_step,
         "curriculum_window": args.curriculum_window,
+        "curriculum_restart": args.curriculum_restart,
         "curriculum_retreat": args.curriculum_retreat,
         "curriculum_retreat_patience": args.curriculum_retreat_patience,
         "curriculum_retreat_depth": args.curriculum_retreat_depth,

@@ -27,7 +27,8 @@ threshold is data the jitted rule reads); a new metric also starts an empty wind
 the episodes pooled so far were judged on another quantity. A window given (in units of
 num_envs episodes) changes how many finished episodes each decision pools from the next
 one on; those pooled so far stay (a lucky 128-episode window of a landed share near its
-threshold passes often; four times as many halve its standard error).
+threshold passes often; four times as many halve its standard error). So does whether a
+move of mu restarts the episodes in progress (`restart`).
 
 A seed given draws the fork's sampling noise, minibatch order and resets afresh (its keys,
 and the config's seed that the evals' keys come from), so two forks of one checkpoint
@@ -63,6 +64,7 @@ def fork(
     r_bar: float | None = None,
     window: float | None = None,
     seed: int | None = None,
+    restart: bool | None = None,
 ) -> dict:
     """Write DST and return what it starts from: iteration, mu before and after, options."""
     if mu is not None and not 0.0 <= mu <= 1.0:
@@ -91,6 +93,7 @@ def fork(
         curriculum_metric=metric,
         curriculum_threshold=r_bar,
         curriculum_window=window,
+        curriculum_restart=restart,
         seed=seed,
     )
     new_options = new_config.task_options
@@ -128,6 +131,7 @@ def fork(
         "curriculum_metric": new_run.config.judged_metric(),
         "curriculum_threshold": new_run.config.curriculum_r_bar(),
         "curriculum_min_episodes": new_run.config.curriculum_min_episodes(),
+        "curriculum_restart": new_run.config.restarts_on_curriculum_move(),
         "seed": new_run.config.seed,
     }
 

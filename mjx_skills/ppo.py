@@ -365,6 +365,24 @@ def rollout(
     return env_state, transitions, outs
 
 
+def restart_stale_episodes(env: Env, env_state: EnvState, mu: jax.Array, key: jax.Array):
+    """The batch with every episode begun at another mu than `mu` [B] (the curriculum just
+    moved) restarted at it; the others go on. Its finish would not count
+    (`counted_episodes`), so in envs that run in phase (all start together, as they do
+    after each restart) waiting for it costs a whole episode per advance: the episodes that
+    end at the decision restart at the old mu before it is taken. The rollout just
+    collected bootstraps from the states cut here, as at any rollout's end. Resets only
+    where some episode is stale, so a step that moved no mu costs one comparison."""
+    stale = env_state.mu != mu
+
+    def restart(state: EnvState) -> EnvState:
+        fresh = env.reset_batch(jax.random.split(key, mu.shape[0]), mu)
+        pick = lambda f, c: jnp.where(stale.reshape(stale.shape + (1,) * (c.ndim - 1)), f, c)  # noqa: E731
+        return jax.tree.map(pick, fresh, state)
+
+    return jax.lax.cond(jnp.any(stale), restart, lambda state: state, env_state)
+
+
 def counted_episodes(outs: StepOutput, mu: jax.Array) -> jax.Array:
     """Episodes that finished in a rollout at curriculum value `mu` [T, B].
 
@@ -518,11 +536,13 @@ def make_iteration(
     curriculum_min_episodes: float = 1.0,
     curriculum_retreat: float | None = None,
     curriculum_metric: str = "return",
+    curriculum_restart: bool = False,
 ):
     """Build the jitted, data-parallel PPO iteration: `TrainState -> (TrainState, metrics)`.
     Each curriculum decision pools `curriculum_min_episodes` finished episodes (all devices),
     judges their mean `curriculum_metric` (`judged_sum`) and, below `curriculum_retreat`
-    (None: never), steps mu down."""
+    (None: never), steps mu down. With `curriculum_restart`, a move of mu restarts the
+    episodes begun before it (`restart_stale_episodes`)."""
     local_envs = cfg.num_envs // mesh.size
 
     def iteration(ts: TrainState) -> tuple[TrainState, dict]:
@@ -556,6 +576,11 @@ def make_iteration(
             curriculum_min_episodes,
             curriculum_retreat,
         )
+        if curriculum_restart:  # static: without it the iteration compiles as before
+            k_restart = jax.random.fold_in(k_rollout, 1)  # leaves the other keys as they were
+            env_state = restart_stale_episodes(
+                env, env_state, per_env(curriculum.mu, local_envs), k_restart
+            )
 
         # 4. SGD epochs on the rollout.
         params, opt_state, losses = update(loss_fn, optimizer, cfg, ts, normalizer, data, k_sgd)

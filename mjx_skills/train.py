@@ -68,6 +68,7 @@ class Run:
             config.curriculum_min_episodes(),
             config.curriculum_retreat,
             config.judged_metric(),  # a saved config built as saved may name none
+            config.restarts_on_curriculum_move(),
             devices,
         )
         return cls(config, *parts)
@@ -138,6 +139,7 @@ def _build(
     curriculum_min_episodes: float,
     curriculum_retreat: float | None,
     curriculum_metric: str,
+    curriculum_restart: bool,
     devices: tuple,
 ):
     """Env, networks and compiled functions, shared by runs of the same shape (a resumed
@@ -155,6 +157,7 @@ def _build(
         curriculum_min_episodes,
         curriculum_retreat,
         curriculum_metric,
+        curriculum_restart,
     )
     evaluate = ppo.make_evaluator(env, networks, eval_envs)
     return env, networks, optimizer, mesh, iteration, evaluate

@@ -176,6 +176,14 @@ JUDGED = "success"
 JUDGED_THRESHOLD = 0.85
 THRESHOLD = 5.5  # the return's R_bar, for a run that asks for the paper's rule
 STEP = 0.02
+# An advance restarts the episodes in progress at the new height (`--curriculum-restart`;
+# ppo.restart_stale_episodes). Without it, the 8192 envs of a GPU run play in phase, a
+# window fills at the end of an episode cycle (300 steps, 15 iterations), and the envs
+# reset at that same step, before the advance, so the next cycle is played at the old
+# height and not counted: 29-30 iterations per advance wherever the first window passed
+# (mu 0.14-0.46 in the 15-min H200 run of 042e09c), 45 advances to mu 0.9 in its 3074
+# iterations, ~675 of them (~3 min) spent on those uncounted cycles.
+RESTART = True
 # The exploration noise's std is capped at 0.3 from the first curriculum step that puts the
 # obstacle's top above the floor (`cap_from_mu`: mu 0.12, 4 mm, at the default 0.40 m;
 # below it the noise is brax's own, std ~0.7-0.85). In a 15-min H100 run
@@ -438,6 +446,7 @@ def make(
             step=STEP,
             judged=(JUDGED, JUDGED_THRESHOLD),
             value=lambda mu: curriculum.obstacle_height(mu, obstacle_height),
+            restart=RESTART,
         ),
         params=params,
         reward=functools.partial(reward, weights=weights),

@@ -81,6 +81,61 @@ def test_curriculum_retreat_steps_mu_down_inside_the_iteration(cfg):
     assert (row["mu"], row["retreat_failed_windows"], row["peak_mu"]) == (0.25, 0, 0.75)
 
 
+def test_an_advance_restarts_the_episodes_in_progress_only_where_asked(cfg):
+    """With curriculum_restart, the iteration whose window advances mu restarts every
+    episode in progress at the new mu: the next window is played there from the next
+    iteration on. Without it, the episodes that began in the rollout at the old mu play on
+    (they would not count). Every env here ends its episode 4 steps into the rollout, so
+    each is 12 steps into one begun at mu 0.5 when the decision to advance comes."""
+    from mjx_skills.curricula import threshold
+
+    n, unroll = cfg.ppo.num_envs, cfg.ppo.unroll_length
+
+    def one_iteration(config):
+        run = Run.build(config)
+        state = jax.device_get(run.initial_state())
+        state = state.replace(
+            env_state=state.env_state.replace(
+                steps=jnp.full(n, run.env.task.episode_length - 4, jnp.int32),
+                mu=jnp.full(n, 0.5, jnp.float32),
+            ),
+            curriculum=threshold.init(threshold=-2e9, step=0.25, mu=0.5),  # every window passes
+        )
+        state, metrics = run.iteration(ppo.shard_state(state, run.mesh))
+        assert float(metrics["episodes"]) == n and float(state.curriculum.mu) == 0.75
+        return jax.device_get(state.env_state)
+
+    assert not cfg.restarts_on_curriculum_move()  # locomotion's default
+    plain = one_iteration(cfg)
+    np.testing.assert_array_equal(plain.mu, 0.5)
+    np.testing.assert_array_equal(plain.steps, unroll - 4)
+    restarted = one_iteration(override(cfg, curriculum_restart=True))
+    np.testing.assert_array_equal(restarted.mu, 0.75)
+    np.testing.assert_array_equal(restarted.steps, 0)
+    np.testing.assert_array_equal(restarted.episode_return, 0.0)
+    # a fresh episode at 0.75, as a reset makes one: home pose, filter at rest
+    assert np.all(np.abs(restarted.physics.qpos[:, 2] - plain.physics.qpos[0, 2]) < 0.2)
+
+
+def test_restarting_on_an_advance_is_the_running_jumps_and_saved_runs_keep_theirs(cfg):
+    """The task says whether an advance restarts episodes (the running jump's does, whose
+    in-phase envs otherwise wait an episode per advance); the config can say otherwise;
+    a run saved before the choice existed let its episodes finish, and resumes so."""
+    from mjx_skills.config import TrainConfig, with_task_defaults
+
+    jump = override(cfg, task="running_jump")
+    assert jump.restarts_on_curriculum_move()
+    assert not override(jump, curriculum_restart=False).restarts_on_curriculum_move()
+    assert override(cfg, curriculum_restart=True).restarts_on_curriculum_move()
+    assert with_task_defaults(jump).curriculum_restart is True
+    assert with_task_defaults(cfg).curriculum_restart is False
+    saved = jump.to_dict()
+    del saved["curriculum_restart"]
+    assert TrainConfig.from_dict(saved).restarts_on_curriculum_move() is False
+    with pytest.raises(ValueError, match="curriculum_restart must be true or false"):
+        override(cfg, curriculum_restart=1).validate()
+
+
 def test_the_curriculum_can_judge_the_success_rate_instead_of_the_return(cfg):
     """--curriculum-metric success: the jitted rule compares the window's success rate, not
     its mean return, with the threshold. Half the envs end a tracking episode within the
