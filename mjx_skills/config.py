@@ -248,8 +248,8 @@ PRESETS["flip"] = dataclasses.replace(
 
 def with_task_defaults(config: TrainConfig) -> TrainConfig:
     """The config with the task's own defaults written in (its reach, `EnvConfig.for_task`;
-    its noise cap, `PPOConfig.for_task`; whether a move of mu restarts episodes), so a saved run keeps what it trained with after
-    the task's defaults change."""
+    its noise cap, `PPOConfig.for_task`; whether a move of mu restarts episodes), so a
+    saved run keeps what it trained with after the task's defaults change."""
     task = config.get_task()
     restart = config.curriculum_restart
     return dataclasses.replace(
