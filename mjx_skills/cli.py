@@ -342,6 +342,8 @@ def cmd_tasks(args) -> int:
             rule += f"{s['curriculum_threshold']:g}"
             if s["curriculum_metric"] != "return":
                 rule += f" (the return's R_bar: {s['threshold']:g})"
+            if s["curriculum_restart"]:
+                rule += "; episodes in progress restart at the new mu"
             print(f"{'':<14} {rule}")
             if s["options"]:
                 opts = ", ".join(f"{k}={v:g}" for k, v in s["options"].items())

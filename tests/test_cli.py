@@ -295,6 +295,8 @@ def test_tasks_json(capsys):
     assert by_name["backflip"]["curriculum_window"] == by_name["barrel_roll"]["curriculum_window"]
     assert by_name["backflip"]["curriculum_window"] == 0.0
     assert by_name["running_jump"]["curriculum_window"] == 1.0
+    # its advances restart the episodes in progress; the others' let them finish
+    assert [n for n, s in by_name.items() if s["curriculum_restart"]] == ["running_jump"]
     assert err == ""
 
 
@@ -416,6 +418,7 @@ def test_tasks_text(capsys):
     out, _ = capsys.readouterr()
     assert "locomotion" in out
     assert "curriculum" in out
+    assert out.count("episodes in progress restart at the new mu") == 1  # the running jump's
 
 
 def test_console_script(tmp_path):
