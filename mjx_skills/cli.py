@@ -183,7 +183,7 @@ def build_parser() -> argparse.ArgumentParser:
         action=argparse.BooleanOptionalAction,
         dest="curriculum_restart",
         help="a move of mu restarts the episodes in progress at the new mu, so the next "
-        "decision comes an episode sooner (default: the task's)",
+        "decision comes an episode sooner (default: off)",
     )
     t.add_argument(
         "--curriculum-retreat",
@@ -342,8 +342,6 @@ def cmd_tasks(args) -> int:
             rule += f"{s['curriculum_threshold']:g}"
             if s["curriculum_metric"] != "return":
                 rule += f" (the return's R_bar: {s['threshold']:g})"
-            if s["curriculum_restart"]:
-                rule += "; episodes in progress restart at the new mu"
             print(f"{'':<14} {rule}")
             if s["options"]:
                 opts = ", ".join(f"{k}={v:g}" for k, v in s["options"].items())

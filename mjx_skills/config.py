@@ -18,9 +18,8 @@ from mjx_skills.task import Task, curriculum_metrics
 
 # what a field absent from a saved run's config (or its checkpoint's) stood for when the
 # run was saved, where the field's default now says something else: runs saved before
-# they could name a curriculum metric judged the return, and those saved before a move of
-# mu could restart the episodes in progress let them finish
-SAVED_BEFORE: dict[str, Any] = {"curriculum_metric": "return", "curriculum_restart": False}
+# they could name a curriculum metric judged the return
+SAVED_BEFORE: dict[str, Any] = {"curriculum_metric": "return"}
 MAX_CURRICULUM_WINDOW = 100.0  # episodes per env per decision
 MAX_RETREAT_WINDOWS = 1000  # a patient retreat's patience and depth (windows, steps)
 
@@ -68,9 +67,10 @@ class TrainConfig:
     # wall backflip's fall costing 4 let mu climb the wall while its landings fell from
     # ~30 % to 6-9 % (benchmarks/results/skills_cpu_probes.json)
     curriculum_metric: str | None = None
-    # whether a move of mu restarts the episodes begun before it, at the new mu (None: the
-    # task's, `CurriculumSpec.restart`; ppo.restart_stale_episodes says why)
-    curriculum_restart: bool | None = None
+    # whether a move of mu restarts the episodes begun before it, at the new mu, so the
+    # next window is played there from the next iteration on (ppo.restart_stale_episodes:
+    # it halves the time between advances, and puts the envs back in phase)
+    curriculum_restart: bool = False
     ppo: PPOConfig = PPOConfig()
     env: EnvConfig = EnvConfig()
 
@@ -107,13 +107,6 @@ class TrainConfig:
             )
         return r_bar
 
-    def restarts_on_curriculum_move(self) -> bool:
-        """Whether a move of mu restarts the episodes in progress: the config's, or the
-        task's."""
-        if self.curriculum_restart is not None:
-            return self.curriculum_restart
-        return self.get_task().curriculum.restart
-
     def curriculum_min_episodes(self) -> float:
         """Finished episodes (all devices) that each curriculum decision pools: the
         config's window, or the task's, times num_envs."""
@@ -147,7 +140,7 @@ class TrainConfig:
             raise ValueError(
                 f"curriculum window must be in [0, {MAX_CURRICULUM_WINDOW:g}], got {window}"
             )
-        if not isinstance(self.curriculum_restart, bool | None):
+        if not isinstance(self.curriculum_restart, bool):
             raise ValueError(
                 f"curriculum_restart must be true or false, got {self.curriculum_restart!r}"
             )
@@ -248,13 +241,11 @@ PRESETS["flip"] = dataclasses.replace(
 
 def with_task_defaults(config: TrainConfig) -> TrainConfig:
     """The config with the task's own defaults written in (its reach, `EnvConfig.for_task`;
-    its noise cap, `PPOConfig.for_task`; whether a move of mu restarts episodes), so a
-    saved run keeps what it trained with after the task's defaults change."""
+    its noise cap, `PPOConfig.for_task`), so a saved run keeps what it trained with after
+    the task's defaults change."""
     task = config.get_task()
-    restart = config.curriculum_restart
     return dataclasses.replace(
         _with_task_judging(config, task),
-        curriculum_restart=task.curriculum.restart if restart is None else restart,
         env=config.env.for_task(task),
         ppo=config.ppo.for_task(task),
     )

@@ -131,7 +131,7 @@ def fork(
         "curriculum_metric": new_run.config.judged_metric(),
         "curriculum_threshold": new_run.config.curriculum_r_bar(),
         "curriculum_min_episodes": new_run.config.curriculum_min_episodes(),
-        "curriculum_restart": new_run.config.restarts_on_curriculum_move(),
+        "curriculum_restart": new_run.config.curriculum_restart,
         "seed": new_run.config.seed,
     }
 

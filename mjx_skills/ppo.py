@@ -367,12 +367,14 @@ def rollout(
 
 def restart_stale_episodes(env: Env, env_state: EnvState, mu: jax.Array, key: jax.Array):
     """The batch with every episode begun at another mu than `mu` [B] (the curriculum just
-    moved) restarted at it; the others go on. Its finish would not count
-    (`counted_episodes`), so in envs that run in phase (all start together, as they do
-    after each restart) waiting for it costs a whole episode per advance: the episodes that
-    end at the decision restart at the old mu before it is taken. The rollout just
+    moved) restarted at it; the others go on. Such an episode's finish would not count
+    (`counted_episodes`), and where the envs run in phase the episodes that end at the
+    decision have restarted at the old mu before it is taken, so without this each advance
+    waits a whole uncounted episode (on the CPU: an advance every 19 iterations against 10,
+    benchmarks/results/curriculum_restart_cpu.json). The price: every env starts together
+    again, so for a while each update sees one phase of the episode. The rollout just
     collected bootstraps from the states cut here, as at any rollout's end. Resets only
-    where some episode is stale, so a step that moved no mu costs one comparison."""
+    where some episode is stale, so an iteration that moved no mu costs one comparison."""
     stale = env_state.mu != mu
 
     def restart(state: EnvState) -> EnvState:

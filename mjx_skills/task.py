@@ -37,9 +37,6 @@ class CurriculumSpec:
     # finished episodes the rule pools per decision, in units of num_envs (1: about one per
     # env; 0: each iteration's; see curricula/threshold.py)
     window: float = 1.0
-    # whether a move of mu restarts the episodes in progress at the new mu, so the next
-    # window is played there from the next iteration on (ppo.restart_stale_episodes)
-    restart: bool = False
     # what the rule judges by default, and against what, where not the return: e.g.
     # ("success", 0.85) for a task whose clean episodes earn less as mu grows, so that no
     # one return marks the same mastery at every height (tasks/running_jump.py). The return
@@ -113,7 +110,6 @@ class Task:
             "curriculum_threshold": c.threshold_for(c.metric),
             "step": c.step,
             "curriculum_window": c.window,
-            "curriculum_restart": c.restart,
             "curriculum_metrics": list(curriculum_metrics(self)),
             "action_scale": self.action_scale,
             "action_std_cap": list(self.action_std_cap) if self.action_std_cap else None,

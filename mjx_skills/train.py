@@ -68,7 +68,7 @@ class Run:
             config.curriculum_min_episodes(),
             config.curriculum_retreat,
             config.judged_metric(),  # a saved config built as saved may name none
-            config.restarts_on_curriculum_move(),
+            config.curriculum_restart,
             devices,
         )
         return cls(config, *parts)

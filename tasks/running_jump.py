@@ -93,8 +93,10 @@ TOUCH_ENDS = True
 # The weight of the centre's guide term (return units per m^2 per s; the `guide_weight`
 # option). Where the runs clear the hurdle it costs ~0.45 of a ~6 return
 # (jump_style_rear_guide.json). At 0.40 m the runs' trunks peak at 0.49-0.54 m where the
-# guide asks 0.65 m, and pass or graze the hurdle's top by under 1 cm: a heavier guide is
-# the untested lever for that margin.
+# guide asks 0.65 m, and pass or graze the hurdle's top by under 1 cm. A heavier guide did
+# not raise them: the rear-guide run's 0.355-m checkpoint forked at 60 for 150 iterations
+# peaked at 0.489 m in training against 0.490 and its mode's trunk cleared by 1.7 cm against
+# 2.1 (running_jump_guide_probe_h100.json; one fork, untested from scratch).
 GUIDE_WEIGHT = 20.0
 # The weight of the rear guide term (return units per m^2 per s; the `rear_guide_weight`
 # option; the centre's is GUIDE_WEIGHT). Both GPU runs that reached 0.36 m (14-15 min) reared
@@ -176,14 +178,6 @@ JUDGED = "success"
 JUDGED_THRESHOLD = 0.85
 THRESHOLD = 5.5  # the return's R_bar, for a run that asks for the paper's rule
 STEP = 0.02
-# An advance restarts the episodes in progress at the new height (`--curriculum-restart`;
-# ppo.restart_stale_episodes). Without it, the 8192 envs of a GPU run play in phase, a
-# window fills at the end of an episode cycle (300 steps, 15 iterations), and the envs
-# reset at that same step, before the advance, so the next cycle is played at the old
-# height and not counted: 29-30 iterations per advance wherever the first window passed
-# (mu 0.14-0.46 in the 15-min H200 run of 042e09c), 45 advances to mu 0.9 in its 3074
-# iterations, ~675 of them (~3 min) spent on those uncounted cycles.
-RESTART = True
 # The exploration noise's std is capped at 0.3 from the first curriculum step that puts the
 # obstacle's top above the floor (`cap_from_mu`: mu 0.12, 4 mm, at the default 0.40 m;
 # below it the noise is brax's own, std ~0.7-0.85). In a 15-min H100 run
@@ -446,7 +440,6 @@ def make(
             step=STEP,
             judged=(JUDGED, JUDGED_THRESHOLD),
             value=lambda mu: curriculum.obstacle_height(mu, obstacle_height),
-            restart=RESTART,
         ),
         params=params,
         reward=functools.partial(reward, weights=weights),

@@ -295,8 +295,6 @@ def test_tasks_json(capsys):
     assert by_name["backflip"]["curriculum_window"] == by_name["barrel_roll"]["curriculum_window"]
     assert by_name["backflip"]["curriculum_window"] == 0.0
     assert by_name["running_jump"]["curriculum_window"] == 1.0
-    # its advances restart the episodes in progress; the others' let them finish
-    assert [n for n, s in by_name.items() if s["curriculum_restart"]] == ["running_jump"]
     assert err == ""
 
 
@@ -325,6 +323,14 @@ def test_curriculum_metric_reaches_the_config():
     assert parse().curriculum_metric is None
     gated = parse("--curriculum-metric", "landed_flip", "--curriculum-threshold", "0.25")
     assert (gated.curriculum_metric, gated.curriculum_threshold) == ("landed_flip", 0.25)
+
+
+@pytest.mark.parametrize(
+    "flags, restart",
+    [([], False), (["--curriculum-restart"], True), (["--no-curriculum-restart"], False)],
+)
+def test_curriculum_restart_flag_reaches_the_config(flags, restart):
+    assert train_config("running_jump", *flags).curriculum_restart is restart
 
 
 def test_flip_preset_reaches_the_config():
@@ -418,7 +424,6 @@ def test_tasks_text(capsys):
     out, _ = capsys.readouterr()
     assert "locomotion" in out
     assert "curriculum" in out
-    assert out.count("episodes in progress restart at the new mu") == 1  # the running jump's
 
 
 def test_console_script(tmp_path):

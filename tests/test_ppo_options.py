@@ -105,7 +105,7 @@ def test_an_advance_restarts_the_episodes_in_progress_only_where_asked(cfg):
         assert float(metrics["episodes"]) == n and float(state.curriculum.mu) == 0.75
         return jax.device_get(state.env_state)
 
-    assert not cfg.restarts_on_curriculum_move()  # locomotion's default
+    assert cfg.curriculum_restart is False  # the default
     plain = one_iteration(cfg)
     np.testing.assert_array_equal(plain.mu, 0.5)
     np.testing.assert_array_equal(plain.steps, unroll - 4)
@@ -117,21 +117,15 @@ def test_an_advance_restarts_the_episodes_in_progress_only_where_asked(cfg):
     assert np.all(np.abs(restarted.physics.qpos[:, 2] - plain.physics.qpos[0, 2]) < 0.2)
 
 
-def test_restarting_on_an_advance_is_the_running_jumps_and_saved_runs_keep_theirs(cfg):
-    """The task says whether an advance restarts episodes (the running jump's does, whose
-    in-phase envs otherwise wait an episode per advance); the config can say otherwise;
-    a run saved before the choice existed let its episodes finish, and resumes so."""
-    from mjx_skills.config import TrainConfig, with_task_defaults
+def test_restarting_on_an_advance_is_off_unless_asked_and_saved_runs_resume_without_it(cfg):
+    """Off by default (it puts the envs back in phase: ppo.restart_stale_episodes), so a
+    run saved before the option existed resumes as it trained; only a bool is taken."""
+    from mjx_skills.config import TrainConfig
 
-    jump = override(cfg, task="running_jump")
-    assert jump.restarts_on_curriculum_move()
-    assert not override(jump, curriculum_restart=False).restarts_on_curriculum_move()
-    assert override(cfg, curriculum_restart=True).restarts_on_curriculum_move()
-    assert with_task_defaults(jump).curriculum_restart is True
-    assert with_task_defaults(cfg).curriculum_restart is False
-    saved = jump.to_dict()
+    assert TrainConfig().curriculum_restart is False
+    saved = override(cfg, task="running_jump").to_dict()
     del saved["curriculum_restart"]
-    assert TrainConfig.from_dict(saved).restarts_on_curriculum_move() is False
+    assert TrainConfig.from_dict(saved).curriculum_restart is False
     with pytest.raises(ValueError, match="curriculum_restart must be true or false"):
         override(cfg, curriculum_restart=1).validate()
 

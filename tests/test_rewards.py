@@ -311,7 +311,6 @@ def test_task_summary():
         "curriculum_threshold": loco.THRESHOLD,
         "step": loco.STEP,
         "curriculum_window": 1.0,
-        "curriculum_restart": False,
         "curriculum_metrics": ["return", "success"],
         "action_scale": 0.5,
         "action_std_cap": None,
