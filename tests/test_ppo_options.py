@@ -91,6 +91,8 @@ def test_an_advance_restarts_the_episodes_in_progress_only_where_asked(cfg):
 
     n, unroll = cfg.ppo.num_envs, cfg.ppo.unroll_length
 
+    home_root = np.asarray(Run.build(cfg).env.index.home_qpos)[:3]  # resets add no noise here
+
     def one_iteration(config):
         run = Run.build(config)
         state = jax.device_get(run.initial_state())
@@ -113,8 +115,9 @@ def test_an_advance_restarts_the_episodes_in_progress_only_where_asked(cfg):
     np.testing.assert_array_equal(restarted.mu, 0.75)
     np.testing.assert_array_equal(restarted.steps, 0)
     np.testing.assert_array_equal(restarted.episode_return, 0.0)
-    # a fresh episode at 0.75, as a reset makes one: home pose, filter at rest
-    assert np.all(np.abs(restarted.physics.qpos[:, 2] - plain.physics.qpos[0, 2]) < 0.2)
+    # a fresh episode, as a reset makes one: the trunk back at its home position
+    np.testing.assert_allclose(restarted.physics.qpos[:, :3], np.tile(home_root, (n, 1)))
+    assert not np.allclose(plain.physics.qpos[:, :3], np.tile(home_root, (n, 1)))
 
 
 def test_restarting_on_an_advance_is_off_unless_asked_and_saved_runs_resume_without_it(cfg):
