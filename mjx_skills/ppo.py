@@ -377,10 +377,11 @@ def restart_stale_episodes(env: Env, env_state: EnvState, mu: jax.Array, key: ja
     where some episode is stale, so an iteration that moved no mu costs one comparison."""
     stale = env_state.mu != mu
 
+    def pick(fresh: jax.Array, old: jax.Array) -> jax.Array:  # per env, over any trailing axes
+        return jnp.where(stale.reshape(stale.shape + (1,) * (old.ndim - 1)), fresh, old)
+
     def restart(state: EnvState) -> EnvState:
-        fresh = env.reset_batch(jax.random.split(key, mu.shape[0]), mu)
-        pick = lambda f, c: jnp.where(stale.reshape(stale.shape + (1,) * (c.ndim - 1)), f, c)  # noqa: E731
-        return jax.tree.map(pick, fresh, state)
+        return jax.tree.map(pick, env.reset_batch(jax.random.split(key, mu.shape[0]), mu), state)
 
     return jax.lax.cond(jnp.any(stale), restart, lambda state: state, env_state)
 
