@@ -188,6 +188,9 @@ STEP = 0.02
 # last height, 0.274 m, 89 % of 1000 sampled episodes succeeded (skills.json running_jump;
 # frames looked at: a jump over the 0.274 m hurdle, landed, running on). The curriculum
 # judges sampled episodes and success is judged on the mode: the cap keeps them close.
+# Near the top 0.3 is too wide: at 0.364 m the rear-guide run's last checkpoint succeeds in
+# 97.7 % on its mode and 56.3 % sampled (87.9 % at a cap of 0.2), under the rule's 85 %
+# (noise_curve_running_jump.json); the `running_jump` recipe caps it at 0.2 from mu 0.7.
 ACTION_STD_CAP = 0.3
 
 
