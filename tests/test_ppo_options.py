@@ -25,6 +25,20 @@ from mjx_skills.train import Run, curriculum_row, train
 # --- the curriculum ------------------------------------------------------------------------
 
 
+def ending_in_the_first_iteration(run: Run, curriculum, **env_fields):
+    """`run`'s initial state (on the host) with every episode 4 control steps from its time
+    limit and begun at `curriculum`'s mu (only those count for a decision there), and the
+    env-state fields given set: the first iteration ends every episode and decides."""
+    state = jax.device_get(run.initial_state())
+    n = run.config.ppo.num_envs
+    env_state = state.env_state.replace(
+        steps=jnp.full(n, run.env.task.episode_length - 4, jnp.int32),
+        mu=jnp.full(n, curriculum.mu, jnp.float32),
+        **env_fields,
+    )
+    return state.replace(env_state=env_state, curriculum=curriculum)
+
+
 def test_curriculum_threshold_and_step_from_the_config(cfg):
     """--curriculum-threshold / --curriculum-step replace the task's R_bar and step in the
     curriculum state the jitted loop reads; unset, the task's stay."""
@@ -55,14 +69,8 @@ def test_curriculum_retreat_steps_mu_down_inside_the_iteration(cfg):
     from mjx_skills.curricula import threshold
 
     run = Run.build(override(cfg, curriculum_threshold=2e9, curriculum_retreat=1e9))
-    state = jax.device_get(run.initial_state())
     n = cfg.ppo.num_envs  # the window: one episode per env (locomotion's)
-    near_end = jnp.full(n, run.env.task.episode_length - 4, jnp.int32)  # all end in iteration 1
-    state = state.replace(
-        # the episodes began at mu 0.5: only those count for a decision at 0.5
-        env_state=state.env_state.replace(steps=near_end, mu=jnp.full(n, 0.5, jnp.float32)),
-        curriculum=threshold.init(threshold=2e9, step=0.25, mu=0.5),
-    )
+    state = ending_in_the_first_iteration(run, threshold.init(threshold=2e9, step=0.25, mu=0.5))
     start = jax.tree.map(np.array, state)  # a copy: the iteration donates its input
     state, metrics = run.iteration(ppo.shard_state(state, run.mesh))
     assert float(metrics["episodes"]) == n
@@ -95,14 +103,8 @@ def test_an_advance_restarts_the_episodes_in_progress_only_where_asked(cfg):
 
     def one_iteration(config):
         run = Run.build(config)
-        state = jax.device_get(run.initial_state())
-        state = state.replace(
-            env_state=state.env_state.replace(
-                steps=jnp.full(n, run.env.task.episode_length - 4, jnp.int32),
-                mu=jnp.full(n, 0.5, jnp.float32),
-            ),
-            curriculum=threshold.init(threshold=-2e9, step=0.25, mu=0.5),  # every window passes
-        )
+        every_window_passes = threshold.init(threshold=-2e9, step=0.25, mu=0.5)
+        state = ending_in_the_first_iteration(run, every_window_passes)
         state, metrics = run.iteration(ppo.shard_state(state, run.mesh))
         assert float(metrics["episodes"]) == n and float(state.curriculum.mu) == 0.75
         return jax.device_get(state.env_state)
@@ -142,20 +144,16 @@ def test_the_curriculum_can_judge_the_success_rate_instead_of_the_return(cfg):
     from mjx_skills.tasks import locomotion
 
     run = Run.build(override(cfg, curriculum_metric="success", curriculum_threshold=0.5))
-    state = jax.device_get(run.initial_state())
     n = cfg.ppo.num_envs
     memory = locomotion.Memory(
         error_sum=jnp.where(jnp.arange(n) < n // 2, 0.0, 1e6),  # on target / far off it
         steps=jnp.full(n, 10 * locomotion.SETTLE_STEPS, jnp.int32),
     )
-    start = state.replace(
-        env_state=state.env_state.replace(
-            steps=jnp.full(n, run.env.task.episode_length - 4, jnp.int32),  # all end now
-            mu=jnp.full(n, 0.5, jnp.float32),
-            memory=memory,
-            episode_return=jnp.full(n, 100.0, jnp.float32),
-        ),
-        curriculum=threshold.init(threshold=0.5, step=0.25, mu=0.5),
+    start = ending_in_the_first_iteration(
+        run,
+        threshold.init(threshold=0.5, step=0.25, mu=0.5),
+        memory=memory,
+        episode_return=jnp.full(n, 100.0, jnp.float32),
     )
     start = jax.tree.map(np.array, start)  # the iteration donates its input: copy per call
 
