@@ -191,6 +191,10 @@ STEP = 0.02
 # Near the top 0.3 is too wide: at 0.364 m the rear-guide run's last checkpoint succeeds in
 # 97.7 % on its mode and 56.3 % sampled (87.9 % at a cap of 0.2), under the rule's 85 %
 # (noise_curve_running_jump.json); the `running_jump` recipe caps it at 0.2 from mu 0.7.
+# From scratch with it (d5a1d08, alone on an H200, seed 0) mu went from 0.7 to 0.94 in 400
+# iterations (042e09c's run, at 0.3: 1330 from 0.7 to 0.9), and after 11.8 min the mode
+# succeeded in 96.1 % of 1000 episodes over 0.40 m (skills.json running_jump). The cap
+# stays 0.3 here, from the first step: lower from the start is untested.
 ACTION_STD_CAP = 0.3
 
 
