@@ -58,17 +58,30 @@ def minutes_to_mu_1(rows: list[dict]) -> float | None:
     return first and first["minutes"]
 
 
+# the curriculum values between 0 and 1 whose first iteration a row records
+# (`milestones_extra`): where a run slowed shows there, not only where it began and ended
+MU_MARKS = (0.3, 0.5, 0.6, 0.7, 0.8, 0.9)
+
+
+def _first(rows: list[dict], reached) -> dict | None:
+    """The first row whose mu `reached(mu)`, as its iteration and wall minutes."""
+    row = next((r for r in rows if reached(r["mu"])), None)
+    return row and {"iteration": row["iteration"], "minutes": round(row["wall_s"] / 60.0, 2)}
+
+
 def milestones(rows: list[dict]) -> dict[str, dict | None]:
     """The first iteration (and its wall minutes) where mu left 0 and where it reached 1.
     Iterations, not minutes, compare runs that shared a GPU (gpu_skills.sh's named jobs)."""
-
-    def first(reached) -> dict | None:
-        row = next((r for r in rows if reached(r["mu"])), None)
-        return row and {"iteration": row["iteration"], "minutes": round(row["wall_s"] / 60.0, 2)}
-
     # the rule's own tolerance: runs from before it landed on 1.0 stopped at 0.999997
-    at_one = first(lambda mu: mu >= 1.0 - threshold.ON_TOP)
-    return {"mu_first_step": first(lambda mu: mu > 0.0), "mu_1": at_one}
+    at_one = _first(rows, lambda mu: mu >= 1.0 - threshold.ON_TOP)
+    return {"mu_first_step": _first(rows, lambda mu: mu > 0.0), "mu_1": at_one}
+
+
+def milestones_at(rows: list[dict], marks=MU_MARKS) -> dict[str, dict]:
+    """The first iteration at or past each of `marks` (within the rule's tolerance), for
+    the marks reached."""
+    reached = {f"mu_{m:g}": _first(rows, lambda mu, m=m: mu >= m - threshold.ON_TOP) for m in marks}
+    return {name: first for name, first in reached.items() if first}
 
 
 def parse_task(spec: str) -> tuple[str, float | None]:
@@ -208,6 +221,7 @@ def run_one(spec: str, a: argparse.Namespace) -> dict:
         },
         "minutes_to_mu_1": minutes_to_mu_1(rows),
         "milestones": milestones(rows),
+        "milestones_extra": milestones_at(rows),
         "iterations": rows[-1]["iteration"],
         "minutes_total": round(rows[-1]["wall_s"] / 60.0, 2),
         "env_steps": rows[-1]["env_steps"],

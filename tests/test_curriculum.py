@@ -364,6 +364,23 @@ def test_the_skills_benchmark_counts_mu_1_with_the_rules_tolerance():
     assert milestones(rows[:3])["mu_1"] is None
 
 
+def test_the_skills_benchmark_records_the_first_iteration_at_each_mark_reached():
+    """benchmarks/skills.py's milestones_at: the first iteration at or past each mark,
+    with the rule's float32 tolerance (0.29999998 is 0.3), and no entry for a mark never
+    reached."""
+    milestones_at = benchmark_script("skills").milestones_at
+    rows = [
+        {"mu": mu, "iteration": i, "wall_s": 30.0 * i}
+        for i, mu in enumerate([0.0, 0.28, 0.29999998, 0.52, 0.5, 0.62])
+    ]
+    got = milestones_at(rows, marks=(0.3, 0.5, 0.6, 0.9))
+    assert got == {
+        "mu_0.3": {"iteration": 2, "minutes": 1.0},
+        "mu_0.5": {"iteration": 3, "minutes": 1.5},
+        "mu_0.6": {"iteration": 5, "minutes": 2.5},
+    }
+
+
 @pytest.mark.parametrize("mode", ["running", "curriculum"])
 def test_a_wall_step_after_a_long_hold_reaches_the_policy_as_a_step_of_its_range(mode):
     """ppo.command_normalization: held at 45 deg for many rollouts, the wall angle's
