@@ -252,13 +252,25 @@ def touching_warp(data: mjx.Data, pair_geoms: np.ndarray, nworld: int) -> jax.Ar
     built once per batch, a scatter over the list, and each world reads its row by its
     index on the vmap axis: linear in the contacts, where matching every world against
     the whole list would be quadratic in the batch.
+
+    The scatter writes one True per touching slot, at (its world, its pair), and drops
+    every other slot (an index past the table). Writing True in any order needs no
+    atomics; a max-scatter of each slot's row of flags would, and its idle slots (most of
+    the list, world id 0 as allocated or a stale one) would contend for a few rows.
     """
     impl = data._impl
-    live = (jnp.arange(impl.contact__dist.shape[0]) < impl.nacon[0]) & (impl.contact__dist < 0.0)
-    hit = _same_pair(impl.contact__geom, pair_geoms) & live[None]  # [n, nacon]
-    world = jnp.clip(impl.contact__worldid, 0, nworld - 1)
-    table = jnp.zeros((nworld, len(pair_geoms)), bool).at[world].max(hit.T)
-    return table[jax.lax.axis_index(ENV_AXIS)]
+    pairs, which = np.unique(np.sort(pair_geoms, axis=1), axis=0, return_inverse=True)
+    npair = len(pairs)
+    slot = jnp.arange(impl.contact__dist.shape[0])
+    live = (slot < impl.nacon[0]) & (impl.contact__dist < 0.0)
+    match = _same_pair(impl.contact__geom, pairs)  # [npair, slots]; a slot is one pair
+    hit = live & match.any(axis=0)
+    cell = impl.contact__worldid * npair + jnp.argmax(match, axis=0)
+    world_ok = (impl.contact__worldid >= 0) & (impl.contact__worldid < nworld)
+    cell = jnp.where(hit & world_ok, cell, nworld * npair)
+    table = jnp.zeros(nworld * npair, bool).at[cell].set(True, mode="drop")
+    row = table.reshape(nworld, npair)[jax.lax.axis_index(ENV_AXIS)]
+    return row[which.reshape(-1)]
 
 
 def _same_pair(geom: jax.Array, pair_geoms: np.ndarray) -> jax.Array:

@@ -6,6 +6,7 @@ Every env test shares one compiled `jit(env.step_batch)` on N envs (conftest.py)
 """
 
 import dataclasses
+import types
 
 import jax
 import jax.numpy as jnp
@@ -14,6 +15,7 @@ import numpy as np
 import pytest
 
 from mjx_skills.env import (
+    ENV_AXIS,
     Env,
     EnvConfig,
     butterworth2,
@@ -21,6 +23,7 @@ from mjx_skills.env import (
     filter_step,
     observation_layout,
     observe,
+    touching_warp,
 )
 from mjx_skills.robot import RobotState, robot_state, rotate, rotate_inverse
 from mjx_skills.tasks import get_task
@@ -500,3 +503,23 @@ def test_robot_state_frames(locomotion_env):
     np.testing.assert_allclose(np.asarray(r.trunk_ang_vel), [0.1, 0.2, 0.3])
     np.testing.assert_allclose(np.asarray(r.gravity), [0.0, 0.0, -1.0], atol=1e-6)
     np.testing.assert_allclose(np.asarray(r.joint_pos), qpos[idx.qpos_joints])
+
+
+def test_touching_warp_reads_each_worlds_own_pairs_from_the_shared_list():
+    """A hand-built batch contact list: slots past `nacon` touch nothing, whatever they
+    hold (here world 0, as warp allocates them, with negative distances); geoms in either
+    order name the same pair; a pair listed twice reads the same."""
+    pairs = np.array([[1, 2], [3, 4], [2, 1]])  # the third is the first, reversed
+    geom = [[2, 1], [3, 4], [3, 4], [5, 6], [1, 2], [1, 2], [3, 4]]
+    dist = [-0.01, -0.02, 0.01, -0.03, -0.01, -0.01, -0.05]
+    world = [2, 0, 1, 1, 1, 0, 0]  # the last two slots are past nacon
+    contacts = types.SimpleNamespace(
+        contact__geom=jnp.array(geom),
+        contact__dist=jnp.array(dist),
+        contact__worldid=jnp.array(world),
+        nacon=jnp.array([5]),
+    )
+    data = types.SimpleNamespace(_impl=contacts)
+    flags = jax.vmap(lambda _: touching_warp(data, pairs, 3), axis_name=ENV_AXIS)(jnp.arange(3))
+    expected = [[False, True, False], [True, False, True], [True, False, True]]
+    np.testing.assert_array_equal(flags, expected)
