@@ -32,6 +32,7 @@ import platform
 import subprocess
 import sys
 import time
+from collections.abc import Callable
 
 import jax
 import jax.numpy as jnp
@@ -176,9 +177,10 @@ def comma_sizes(text: str) -> list[int]:
     return [int(x) for x in comma_names(text)]
 
 
-def grid_rows(a: argparse.Namespace) -> list[dict]:
+def grid_rows(a: argparse.Namespace, save: Callable[[list[dict]], None]) -> list[dict]:
     """Each (task, size, impl) in a fresh process of this script, then the raw-only
-    ceilings of --raw-tasks at the --raw-sizes no training row measured."""
+    ceilings of --raw-tasks at the --raw-sizes no training row measured; `save` gets the
+    rows so far after each (a grid cut short, e.g. by a device's time limit, keeps them)."""
     rows = []
     tasks, impls, trained = comma_names(a.tasks), comma_names(a.impls), comma_sizes(a.sizes)
     for task in tasks:
@@ -191,6 +193,7 @@ def grid_rows(a: argparse.Namespace) -> list[dict]:
                     row = {"task": task, "impl": impl, "num_envs": n, "error": row["error"]}
                 rows.append(row)
                 print(json.dumps(rows[-1]), flush=True)
+                save(rows)
     for task in comma_names(a.raw_tasks):
         sizes = [n for n in comma_sizes(a.raw_sizes) if task not in tasks or n not in trained]
         for impl in impls if sizes else []:
@@ -201,6 +204,7 @@ def grid_rows(a: argparse.Namespace) -> list[dict]:
                 out = [failed | {"num_envs": n} for n in sizes]
             rows += out
             print(json.dumps(out), flush=True)
+            save(rows)
     return rows
 
 
@@ -230,14 +234,15 @@ def main() -> None:
         print(json.dumps(measure_raw(a.task, comma_sizes(a.raw_sizes), a.raw_steps, a.impl)))
         return
 
-    rows = grid_rows(a) if a.grid else []
-    # the headline: the grid's row for --task/--num-envs/--impl where it has one
-    same = [
-        r for r in rows if (r["task"], r["num_envs"], r["impl"]) == (a.task, a.num_envs, a.impl)
-    ]
-    head = same[0] if same and "error" not in same[0] else None
-    head = head or measure(a.task, a.num_envs, a.iterations, a.raw_steps, a.impl)
-    result = {
+    command = (
+        f"python benchmarks/throughput.py --task {a.task} --num-envs {a.num_envs} "
+        f"--iterations {a.iterations} --impl {a.impl}"
+    )
+    if a.grid:
+        command += f" --grid --tasks {a.tasks} --sizes {a.sizes} --impls {a.impls}"
+        if a.raw_tasks:
+            command += f" --raw-tasks {a.raw_tasks} --raw-sizes {a.raw_sizes}"
+    header = {
         "device": str(jax.devices()[0].device_kind),
         "platform": jax.default_backend(),
         "versions": {
@@ -246,16 +251,24 @@ def main() -> None:
             "python": platform.python_version(),
             "warp": warp_version(),
         },
-        **head,
-        "command": f"python benchmarks/throughput.py --task {a.task} --num-envs {a.num_envs} "
-        f"--iterations {a.iterations} --impl {a.impl}",
-        "date": time.strftime("%Y-%m-%d"),
     }
+    dated = {"command": command, "date": time.strftime("%Y-%m-%d")}
+
+    def save_partial(rows: list[dict]) -> None:  # the final write drops `partial`
+        a.out.parent.mkdir(parents=True, exist_ok=True)
+        partial = header | dated | {"partial": True, "rows": rows}
+        a.out.write_text(json.dumps(partial, indent=1) + "\n")
+
+    rows = grid_rows(a, save_partial) if a.grid else []
+    # the headline: the grid's row for --task/--num-envs/--impl where it has one
+    same = [
+        r for r in rows if (r["task"], r["num_envs"], r["impl"]) == (a.task, a.num_envs, a.impl)
+    ]
+    head = same[0] if same and "error" not in same[0] else None
+    head = head or measure(a.task, a.num_envs, a.iterations, a.raw_steps, a.impl)
+    result = header | head | dated
     if a.grid:
         result["rows"] = rows
-        result["command"] += f" --grid --tasks {a.tasks} --sizes {a.sizes} --impls {a.impls}"
-        if a.raw_tasks:
-            result["command"] += f" --raw-tasks {a.raw_tasks} --raw-sizes {a.raw_sizes}"
     write_result(a.out, result)
 
 
