@@ -26,11 +26,13 @@
 # Each job's log, runs and results live under /tmp/jobs/NAME/ and come back as $OUT/NAME.tgz.
 # GPU memory then grows on demand (no preallocation) so the jobs fit side by side; their
 # times are each other's contention, an upper bound on a run alone.
-# impl=warp needs warp-lang (~150 MB, over one call's carry): split it into pieces
-# warp.0, warp.1, ... (`split -b 34M -d -a 1 WHEEL .wp/warp.`: each beside the ~31 MB
-# tree stays under a call's 64 MiB) and carry one per call in
-# .wp/ to the same warm machine (`bash benchmarks/gpu_skills.sh --carry` keeps each); other
-# wheels in .wp/ (mujoco-warp, playground) are kept the same way and installed with it.
+# impl=warp needs warp-lang and mujoco-warp (152 MB of wheels, over one call's carry):
+# `bash benchmarks/gpu_skills.sh --pack-warp WARP_WHEEL MUJOCO_WARP_WHEEL` (here) packs them
+# without warp's CPU-only parts into pieces .wp/warpsite.0, .1, .2 (81 MB in all); carry
+# `.wp/warpsite.K` (one piece) per call to the same warm machine, e.g. with each --wait of
+# a long job or `--carry`: each call keeps its piece, and the call that brings the last
+# unpacks them. Other wheels in .wp/ (playground) are kept and installed the same
+# way.
 # Needs the wheels in .wheels/ (bash ../shared/bench/gpu_wheels.sh .wheels, then rm
 # .wheels/pyopengl-* .wheels/glfw-*: only rendering uses them, here it is 3.3 MB of the carry) and
 # runs from the repo root. The tree (~31.5 MB) and .wheels/ (~35.4 MB) come to 66.9 of a call's
@@ -71,15 +73,13 @@ keep_pieces() {  # the wheels carried in .wp/ so far, kept outside the checkout
   ls -la /tmp/wparts
 }
 
-install_extras() {  # warp-lang once all its pieces came, and any other carried wheel, each once
-  local wheel=/tmp/warp_lang-1.19.0-py3-none-manylinux_2_28_x86_64.whl  # pyproject's pin
-  if ls /tmp/wparts/warp.* >/dev/null 2>&1 && [ ! -f /tmp/site/.warp ]; then
-    cat /tmp/wparts/warp.* >"$wheel"
-    if python3 -m zipfile -l "$wheel" >/dev/null 2>&1; then  # a wheel short of a piece is no zip
-      python3 -m pip install -q --no-index --no-deps --no-compile --target /tmp/site "$wheel"
+install_extras() {  # warp once all its pieces came (--pack-warp); any other carried wheel once
+  if ls /tmp/wparts/warpsite.* >/dev/null 2>&1 && [ ! -f /tmp/site/.warp ]; then
+    cat /tmp/wparts/warpsite.* >/tmp/warpsite.tar.xz
+    if python3 -c "$UNPACK_WHOLE" /tmp/warpsite.tar.xz /tmp/site; then
       touch /tmp/site/.warp
     else
-      echo "warp-lang: $(ls /tmp/wparts/warp.* | wc -l) pieces so far"
+      echo "warp: $(ls /tmp/wparts/warpsite.* | wc -l) pieces so far"
     fi
   fi
   for w in /tmp/wparts/*.whl; do
@@ -151,7 +151,34 @@ pack() {  # here, not there: .wheels/*.whl unpacked as an install lays them out 
   ls -la .wheels/site.tar.xz
 }
 
+pack_warp() {  # here: the warp-lang and mujoco-warp wheels given, unpacked without what only
+  # warp's CPU device needs (bin/warp-clang.so: the GPU compiles with warp.so's NVRTC) or its
+  # tests and examples, in one xz tar (81 MB against the wheels' 152), split into
+  # .wp/warpsite.0, .1, ...: each 28 MB beside the ~36 MB tree stays under a call's 64 MiB
+  local tmp
+  tmp=$(mktemp -d)
+  for w in "$@"; do unzip -q -o "$w" -d "$tmp"; done
+  rm -rf "$tmp"/warp/bin/warp-clang.so "$tmp"/warp/tests "$tmp"/warp/examples
+  mkdir -p .wp && rm -f .wp/warpsite.*
+  tar -C "$tmp" -cf - . | xz -9e -T0 | split -b 28M -d -a 1 - .wp/warpsite.
+  rm -rf "$tmp"
+  ls -la .wp/warpsite.*
+}
+
+# a whole xz tar (all its pieces came: a short one ends early) unpacked, else exit 1
+UNPACK_WHOLE='
+import lzma, sys, tarfile
+try:
+    with lzma.open(sys.argv[1]) as f:
+        while f.read(1 << 24):
+            pass
+except (EOFError, lzma.LZMAError):
+    sys.exit(1)
+tarfile.open(sys.argv[1]).extractall(sys.argv[2], filter="tar")
+'
+
 [ "${1:-}" = --pack ] && { pack; exit 0; }
+[ "${1:-}" = --pack-warp ] && { shift; pack_warp "$@"; exit 0; }
 keep_pieces >/dev/null
 case "${1:-}" in
   --carry)  # keep this call's .wp/ pieces (installed once the project is); say how the
