@@ -24,11 +24,32 @@ import time
 import jax
 from skills import code_revision  # benchmarks/ is this script's sys.path[0]
 
+from curricula.running_jump import mu_at_floor
 from mjx_skills.config import PRESETS, override
-from mjx_skills.plots import plot, run_dirs, steps_to_table
+from mjx_skills.logs import read_metrics
+from mjx_skills.plots import plot, run_dirs, steps_to, steps_to_table
 from mjx_skills.sweep import cells, run_sweep
 
 RESULTS = pathlib.Path(__file__).parent / "results"
+
+
+def add_first_stage(table: dict, dirs: list[pathlib.Path], task: str) -> None:
+    """The running jump's first stage (no obstacle: its top still below the floor) ends at
+    mu_at_floor; the paper reads from Fig. 7 that the small network ends it sooner, so
+    each run and variant of `table` gets the env steps it took (None: never)."""
+    if task != "running_jump":
+        return
+    configs = {f"{d.parent.name}/{d.name}": d for d in dirs}
+    for group in table.values():
+        hit = []
+        for key, run in group["runs"].items():
+            d = configs[key]
+            options = dict(json.loads((d / "config.json").read_text())["task_options"])
+            mu = mu_at_floor(options.get("obstacle_height", 0.40))
+            run["steps_to_obstacle"] = steps_to(read_metrics(d), mu)
+            hit += [run["steps_to_obstacle"]] if run["steps_to_obstacle"] is not None else []
+        group["mean_steps_to_obstacle"] = round(sum(hit) / len(hit)) if hit else None
+        group["reached_obstacle"] = f"{len(hit)}/{len(group['runs'])}"
 
 
 def main() -> None:
@@ -58,7 +79,9 @@ def main() -> None:
     a.out_dir.mkdir(parents=True, exist_ok=True)
     figure = a.out_dir / f"fig7_{a.task}.png"
     plot([a.sweep_dir], figure)
-    table = steps_to_table(run_dirs([a.sweep_dir]))
+    dirs = run_dirs([a.sweep_dir])
+    table = steps_to_table(dirs)
+    add_first_stage(table, dirs, a.task)
     for group in table.values():
         for run in group["runs"].values():
             run["capped"] = run["env_steps"] < a.steps
@@ -78,7 +101,7 @@ def main() -> None:
     out = a.out_dir / f"fig7_{a.task}.json"
     out.write_text(json.dumps(result, indent=2) + "\n")
     for name, group in table.items():
-        print(name, group["mean_steps_to"], group["reached"], flush=True)
+        print(name, group["mean_steps_to"], group["reached"], group.get("mean_steps_to_obstacle"))
     print(f"wrote {out} and {figure}")
 
 
