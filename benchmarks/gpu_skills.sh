@@ -28,7 +28,7 @@
 # times are each other's contention, an upper bound on a run alone.
 # impl=warp needs warp-lang and mujoco-warp (152 MB of wheels, over one call's carry):
 # `bash benchmarks/gpu_skills.sh --pack-warp WARP_WHEEL MUJOCO_WARP_WHEEL` (here) packs them
-# without warp's CPU-only parts into pieces .wp/warpsite.0, .1, .2 (81 MB in all); carry
+# without warp's CPU-only parts into pieces .wp/warpsite.0, .1, ... (81 MB in all); carry
 # `.wp/warpsite.K` (one piece) per call to the same warm machine, e.g. with each --wait of
 # a long job or `--carry`: each call keeps its piece, and the call that brings the last
 # unpacks them. Other wheels in .wp/ (playground) are kept and installed the same
@@ -153,15 +153,20 @@ pack() {  # here, not there: .wheels/*.whl unpacked as an install lays them out 
 
 pack_warp() {  # here: the warp-lang and mujoco-warp wheels given, unpacked without what only
   # warp's CPU device needs (bin/warp-clang.so: the GPU compiles with warp.so's NVRTC) or its
-  # tests and examples, in one xz tar (81 MB against the wheels' 152), split into
-  # .wp/warpsite.0, .1, ...: each 28 MB beside the ~36 MB tree stays under a call's 64 MiB
-  local tmp
+  # tests and examples, in one xz tar (81 MB against the wheels' 152), split into equal
+  # pieces .wp/warpsite.0, .1, ...: as few as fit one each beside the tree under a call's
+  # 64 MiB, less 1 MiB to spare (the device counts the files' disk blocks: du, not ls)
+  local tmp tree room pieces
   tmp=$(mktemp -d)
   for w in "$@"; do unzip -q -o "$w" -d "$tmp"; done
   rm -rf "$tmp"/warp/bin/warp-clang.so "$tmp"/warp/tests "$tmp"/warp/examples
   mkdir -p .wp && rm -f .wp/warpsite.*
-  tar -C "$tmp" -cf - . | xz -9e -T0 | split -b 28M -d -a 1 - .wp/warpsite.
-  rm -rf "$tmp"
+  tar -C "$tmp" -cf - . | xz -9e -T0 >"$tmp.xz"
+  tree=$(git ls-files -z | du -c -B1 --files0-from=- | tail -n 1 | cut -f1)
+  room=$(((63 << 20) - tree))
+  pieces=$((($(stat -c %s "$tmp.xz") + room - 1) / room))
+  split -n "$pieces" -d -a 1 "$tmp.xz" .wp/warpsite.
+  rm -rf "$tmp" "$tmp.xz"
   ls -la .wp/warpsite.*
 }
 
