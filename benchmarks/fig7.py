@@ -25,7 +25,7 @@ import jax
 from skills import code_revision  # benchmarks/ is this script's sys.path[0]
 
 from curricula.running_jump import mu_at_floor
-from mjx_skills.config import PRESETS, override
+from mjx_skills.config import PRESETS, override, with_default_impl
 from mjx_skills.logs import read_metrics
 from mjx_skills.plots import plot, run_dirs, steps_to, steps_to_table
 from mjx_skills.sweep import cells, run_sweep
@@ -71,6 +71,7 @@ def main() -> None:
         max_minutes=a.max_minutes,
         **{"ppo.num_envs": a.num_envs},
     )
+    base = with_default_impl(base, len(jax.local_devices()))
     grid = cells(["full", "reduced"], ["small", "large"], a.seeds)
     t0 = time.perf_counter()
     run_sweep(base, a.sweep_dir, grid, say=lambda line: print(line, flush=True))

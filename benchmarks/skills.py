@@ -147,7 +147,9 @@ def task_config(spec: str, a: argparse.Namespace) -> tuple[TrainConfig, dict]:
         max_minutes=task_minutes or a.minutes or MINUTES.get(task, 15.0),
     )
     given = {"ppo.num_envs": a.num_envs} | dict(a.settings)  # --set ppo.num_envs=N wins
-    config = starting_config(base, task, recipe, dict(a.task_options), given)
+    config = starting_config(
+        base, task, recipe, dict(a.task_options), given, len(jax.local_devices())
+    )
     settings = (recipe.settings if recipe else {}) | dict(a.settings)
     return config, settings
 
@@ -227,6 +229,7 @@ def run_one(spec: str, a: argparse.Namespace) -> dict:
         "env_steps": rows[-1]["env_steps"],
         "seed": a.seed,
         "num_envs": config.ppo.num_envs,
+        "impl": config.env.impl,
         "settings": settings,
         "task_options": dict(config.task_options),
         "command": command,

@@ -351,6 +351,13 @@ def cmd_tasks(args) -> int:
     return 0
 
 
+def _num_devices(args) -> int:
+    """The devices a `train` command runs on: the first --devices N local ones, else all."""
+    import jax
+
+    return args.devices or len(jax.local_devices())
+
+
 def _train_config(args):
     """The config a `train` command asks for: preset (or saved run) plus overrides."""
     import jax
@@ -413,7 +420,9 @@ def _train_config(args):
     preset = args.preset or (recipe and recipe.preset)
     preset = preset or ("cpu" if jax.default_backend() == "cpu" else "gpu")
     options = dict(args.task_options or ())  # the last of a repeated name wins
-    config = starting_config(PRESETS[preset], args.task, recipe, options, overrides)
+    config = starting_config(
+        PRESETS[preset], args.task, recipe, options, overrides, _num_devices(args)
+    )
     get_task(args.task, dict(config.task_options))  # an unknown option, bad value
     return config
 
@@ -472,7 +481,8 @@ def cmd_train(args) -> int:
     )
     print(
         f"training {config.task} on {len(devices)} {devices[0].platform} device(s): "
-        f"{config.ppo.num_envs} envs, {config.total_steps:,} env steps -> {run_dir}",
+        f"{config.ppo.num_envs} envs, impl={config.env.impl}, "
+        f"{config.total_steps:,} env steps -> {run_dir}",
         flush=True,
     )
     recipes = [r for r, task in shipped_recipes().items() if task == config.task]
@@ -500,7 +510,7 @@ def cmd_train(args) -> int:
 def cmd_sweep(args) -> int:
     import jax
 
-    from mjx_skills.config import PRESETS, override
+    from mjx_skills.config import PRESETS, override, with_default_impl
     from mjx_skills.progress import Progress
     from mjx_skills.sweep import cells, run_sweep
     from mjx_skills.tasks import get_task
@@ -514,6 +524,7 @@ def cmd_sweep(args) -> int:
             total_steps=args.steps,
             **{"ppo.num_envs": args.num_envs},
         )
+        base = with_default_impl(base, len(jax.local_devices()))
         grid = cells(args.obs, args.net, args.seeds)
         for c in grid:
             override(base, **{"env.obs": c.obs, "ppo.network": c.network}).validate(

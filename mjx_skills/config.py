@@ -12,7 +12,7 @@ import dataclasses
 import math
 from typing import Any
 
-from mjx_skills.env import EnvConfig
+from mjx_skills.env import EnvConfig, default_impl
 from mjx_skills.ppo import PPOConfig
 from mjx_skills.task import Task, curriculum_metrics
 
@@ -292,3 +292,9 @@ def override(config: TrainConfig, **fields: Any) -> TrainConfig:
         ppo=dataclasses.replace(config.ppo, **ppo),
         env=dataclasses.replace(config.env, **env),
     )
+
+
+def with_default_impl(config: TrainConfig, num_devices: int = 1) -> TrainConfig:
+    """`config` on the MJX implementation this machine trains it fastest with
+    (`env.default_impl`): for a new run that names none."""
+    return override(config, **{"env.impl": default_impl(config.ppo.num_envs, num_devices)})

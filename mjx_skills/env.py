@@ -285,6 +285,25 @@ def warp_installed() -> bool:
     return importlib.util.find_spec("mujoco_warp") is not None
 
 
+# The smallest batch at which impl="warp" was measured to train faster than impl="jax"
+# (benchmarks/results/throughput_impls_h100.json: 1.31-1.98x on the running jump and the
+# backflip at 8192 and 32768 envs on one H100; smaller batches, the flip preset's 128 envs
+# among them, were not measured).
+WARP_FROM_ENVS = 8192
+
+
+def default_impl(num_envs: int, num_devices: int = 1) -> str:
+    """The MJX implementation a run gets when it names none: "warp" on one CUDA GPU with
+    MuJoCo Warp installed and a batch of WARP_FROM_ENVS or more, where it was measured
+    faster on every task; "jax" everywhere else (the CPU and test path, several devices,
+    small batches), where it is the tested or measured one."""
+    if num_envs < WARP_FROM_ENVS or num_devices != 1 or not warp_installed():
+        return "jax"
+    device = jax.devices()[0]
+    version = str(getattr(device.client, "platform_version", "")).lower()
+    return "warp" if device.platform == "gpu" and "rocm" not in version else "jax"
+
+
 def put_model(model: mujoco.MjModel, impl: str) -> mjx.Model:
     """The MJX model for `impl`. For warp, without the solver's iteration-limit warnings:
     the scenes cap the solver's iterations on purpose (DESIGN.md's physics settings), and

@@ -41,7 +41,7 @@ import time
 from collections.abc import Callable
 
 from mjx_skills import curricula
-from mjx_skills.config import TrainConfig, override
+from mjx_skills.config import TrainConfig, override, with_default_impl
 from mjx_skills.fork import fork, forked_config
 from mjx_skills.train import load_run_config, prepare_run_dir, train
 
@@ -148,15 +148,22 @@ def load_recipe(name_or_path: str | pathlib.Path) -> Recipe:
 
 
 def starting_config(
-    preset: TrainConfig, task: str, recipe: Recipe | None, options: dict, settings: dict
+    preset: TrainConfig,
+    task: str,
+    recipe: Recipe | None,
+    options: dict,
+    settings: dict,
+    num_devices: int = 1,
 ) -> TrainConfig:
     """The config a run starts from: the preset, the recipe's settings and task options,
-    then the options and settings given over them (a setting of None is not given). The
-    one place this order lives: `mjx-skills train --recipe` and benchmarks/skills.py."""
+    then the options and settings given over them (a setting of None is not given), on
+    this machine's default MJX impl where none of them names one. The one place this
+    order lives: `mjx-skills train --recipe` and benchmarks/skills.py."""
     given = {name: value for name, value in settings.items() if value is not None}
     all_options = (recipe.task_options if recipe else {}) | options
     all_settings = (recipe.settings if recipe else {}) | given
-    return override(preset, task=task, task_options=tuple(all_options.items()), **all_settings)
+    config = override(preset, task=task, task_options=tuple(all_options.items()), **all_settings)
+    return config if "env.impl" in all_settings else with_default_impl(config, num_devices)
 
 
 def planned_stages(run_dir: pathlib.Path) -> tuple[Stage, ...] | None:

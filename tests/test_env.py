@@ -523,3 +523,58 @@ def test_touching_warp_reads_each_worlds_own_pairs_from_the_shared_list():
     flags = jax.vmap(lambda _: touching_warp(data, pairs, 3), axis_name=ENV_AXIS)(jnp.arange(3))
     expected = [[False, True, False], [True, False, True], [True, False, True]]
     np.testing.assert_array_equal(flags, expected)
+
+
+# --- the default MJX implementation ---------------------------------------------------
+
+
+@pytest.fixture
+def on_cuda(monkeypatch):
+    """This process as if on one CUDA GPU with MuJoCo Warp installed; yields a setter for
+    the device's platform version (e.g. ROCm's)."""
+    from mjx_skills import env as env_module
+
+    device = types.SimpleNamespace(
+        platform="gpu", client=types.SimpleNamespace(platform_version="cuda 12080")
+    )
+    monkeypatch.setattr(env_module, "warp_installed", lambda: True)
+    monkeypatch.setattr(env_module.jax, "devices", lambda: [device])
+    yield lambda version: setattr(device.client, "platform_version", version)
+
+
+def test_default_impl_is_jax_on_the_cpu():
+    from mjx_skills.env import WARP_FROM_ENVS, default_impl
+
+    assert default_impl(WARP_FROM_ENVS) == "jax"  # this machine: the CPU, warp or not
+
+
+def test_default_impl_is_warp_on_one_cuda_gpu_at_measured_sizes(on_cuda):
+    from mjx_skills.env import WARP_FROM_ENVS, default_impl
+
+    assert default_impl(WARP_FROM_ENVS) == "warp"
+    assert default_impl(32768) == "warp"
+    assert default_impl(WARP_FROM_ENVS - 1) == "jax"  # smaller batches: unmeasured
+    assert default_impl(WARP_FROM_ENVS, num_devices=2) == "jax"
+    on_cuda("rocm 6.1")
+    assert default_impl(WARP_FROM_ENVS) == "jax"
+
+
+def test_default_impl_needs_mujoco_warp(on_cuda, monkeypatch):
+    from mjx_skills import env as env_module
+
+    monkeypatch.setattr(env_module, "warp_installed", lambda: False)
+    assert env_module.default_impl(32768) == "jax"
+
+
+def test_a_new_run_takes_the_default_impl_unless_it_names_one(on_cuda):
+    from mjx_skills.config import PRESETS
+    from mjx_skills.stages import load_recipe, starting_config
+
+    gpu, cpu = PRESETS["gpu"], PRESETS["cpu"]
+    assert starting_config(gpu, "backflip", None, {}, {}).env.impl == "warp"
+    assert starting_config(gpu, "backflip", None, {}, {}, num_devices=2).env.impl == "jax"
+    assert starting_config(cpu, "backflip", None, {}, {}).env.impl == "jax"  # 64 envs
+    named = starting_config(gpu, "backflip", None, {}, {"env.impl": "jax"})
+    assert named.env.impl == "jax"
+    recipe = load_recipe("running_jump")
+    assert starting_config(gpu, "running_jump", recipe, {}, {}).env.impl == "warp"
