@@ -32,7 +32,8 @@
 # `.wp/warpsite.K` (one piece) per call to the same warm machine, e.g. with each --wait of
 # a long job or `--carry`: each call keeps its piece, and the call that brings the last
 # unpacks them. Other wheels in .wp/ (playground) are kept and installed the same
-# way.
+# way. Where warp is installed, skills and fig7 runs train on it from 8192 envs, as
+# `mjx-skills train` does (env.default_impl; `--set env.impl=jax` keeps jax).
 # Needs the wheels in .wheels/ (bash ../shared/bench/gpu_wheels.sh .wheels, then rm
 # .wheels/pyopengl-* .wheels/glfw-*: only rendering uses them, here it is 3.3 MB of the carry) and
 # runs from the repo root. The tree (~31.5 MB) and .wheels/ (~35.4 MB) come to 66.9 of a call's
@@ -197,7 +198,7 @@ case "${1:-}" in
   --start)
     shift
     install
-    [ "${1:-}" = perf ] && install_extras
+    install_extras  # warp where all its pieces came: a job's new runs then train on it
     export XLA_PYTHON_CLIENT_PREALLOCATE=false  # room for the other jobs
     setsid nohup bash -c "$(declare -f train); repo=$repo dir=$dir; train $*; echo DONE \$?" \
       >"$log" 2>&1 </dev/null &
@@ -215,7 +216,7 @@ case "${1:-}" in
     ;;
   *)
     install
-    [ "${1:-}" = perf ] && install_extras
+    install_extras  # warp where all its pieces came: a job's new runs then train on it
     train "$@" 2>&1 | tee "$log"
     collect
     ;;
