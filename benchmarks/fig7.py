@@ -90,6 +90,7 @@ def main() -> None:
         "task": a.task,
         "device": jax.devices()[0].device_kind,
         "num_envs": base.ppo.num_envs,
+        "impl": base.env.impl,
         "steps_per_run": a.steps,
         "max_minutes_per_run": a.max_minutes,
         "seeds": a.seeds,
