@@ -24,8 +24,8 @@ import time
 import jax
 from skills import code_revision  # benchmarks/ is this script's sys.path[0]
 
-from curricula.running_jump import mu_at_floor
 from mjx_skills.config import PRESETS, override, with_default_impl
+from mjx_skills.curricula.running_jump import mu_at_floor
 from mjx_skills.logs import read_metrics
 from mjx_skills.plots import plot, run_dirs, steps_to, steps_to_table
 from mjx_skills.sweep import cells, run_sweep
