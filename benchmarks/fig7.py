@@ -25,28 +25,27 @@ import jax
 from skills import code_revision  # benchmarks/ is this script's sys.path[0]
 
 from mjx_skills.config import PRESETS, override, with_default_impl
-from mjx_skills.curricula.running_jump import mu_at_floor
 from mjx_skills.logs import read_metrics
-from mjx_skills.plots import plot, run_dirs, steps_to, steps_to_table
+from mjx_skills.plots import plot, run_dirs, steps_to_table
 from mjx_skills.sweep import cells, run_sweep
 
 RESULTS = pathlib.Path(__file__).parent / "results"
 
 
 def add_first_stage(table: dict, dirs: list[pathlib.Path], task: str) -> None:
-    """The running jump's first stage (no obstacle: its top still below the floor) ends at
-    mu_at_floor; the paper reads from Fig. 7 that the small network ends it sooner, so
-    each run and variant of `table` gets the env steps it took (None: never)."""
+    """The running jump's first stage (no obstacle) ends when the obstacle's top reaches
+    the floor: its height, the metrics' curriculum value, turns >= 0. The paper reads from
+    Fig. 7 that the small network ends it sooner, so each run and variant of `table` gets
+    the env steps it took (None: never)."""
     if task != "running_jump":
         return
-    configs = {f"{d.parent.name}/{d.name}": d for d in dirs}
+    runs = {f"{d.parent.name}/{d.name}": d for d in dirs}
     for group in table.values():
         hit = []
         for key, run in group["runs"].items():
-            d = configs[key]
-            options = dict(json.loads((d / "config.json").read_text())["task_options"])
-            mu = mu_at_floor(options.get("obstacle_height", 0.40))
-            run["steps_to_obstacle"] = steps_to(read_metrics(d), mu)
+            rows = read_metrics(runs[key])
+            at_floor = (r["env_steps"] for r in rows if r.get("curriculum_value", -1.0) >= -1e-6)
+            run["steps_to_obstacle"] = next(at_floor, None)
             hit += [run["steps_to_obstacle"]] if run["steps_to_obstacle"] is not None else []
         group["mean_steps_to_obstacle"] = round(sum(hit) / len(hit)) if hit else None
         group["reached_obstacle"] = f"{len(hit)}/{len(group['runs'])}"

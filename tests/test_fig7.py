@@ -8,16 +8,27 @@ import json
 from bench_scripts import benchmark_script
 
 from mjx_skills.config import PRESETS, override
+from mjx_skills.curricula.running_jump import obstacle_height as height
 
 fig7 = benchmark_script("fig7")
 
 
-def fake_run(path, mus, **options):
-    """A run dir with a running jump config and one metrics row per mu, 1000 steps apart."""
+def fake_run(path, mus, obstacle_height=0.40):
+    """A run dir with a running jump config and one metrics row per mu, 1000 steps apart,
+    each with the obstacle's height there as its curriculum value (as training logs it)."""
     path.mkdir(parents=True)
-    config = override(PRESETS["tiny"], task="running_jump", task_options=tuple(options.items()))
+    options = (("obstacle_height", obstacle_height),)
+    config = override(PRESETS["tiny"], task="running_jump", task_options=options)
     (path / "config.json").write_text(json.dumps(config.to_dict()))
-    rows = [{"iteration": i, "env_steps": 1000 * i, "mu": m} for i, m in enumerate(mus)]
+    rows = [
+        {
+            "iteration": i,
+            "env_steps": 1000 * i,
+            "mu": m,
+            "curriculum_value": height(m, obstacle_height),
+        }
+        for i, m in enumerate(mus)
+    ]
     (path / "metrics.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows))
     return path
 
