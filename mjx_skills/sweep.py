@@ -61,7 +61,9 @@ def run_sweep(
     say: Callable[[str], None] = print,
     **train_kwargs,
 ) -> list[dict]:
-    """Train every cell of `grid` (validated up front) into `sweep_dir`; last rows."""
+    """Train every cell of `grid` (validated up front) into `sweep_dir`; last rows. A cell's
+    base.max_minutes counts from the end of its first iteration, so the cell that compiles
+    into a cold cache (warp's kernels, XLA's) is not the one cut short."""
     configs = {
         c: override(base, **{"env.obs": c.obs, "ppo.network": c.network, "seed": c.seed})
         for c in grid
@@ -82,7 +84,10 @@ def run_sweep(
             say(f"[{i}/{len(grid)}] {cell.run_dir()}")
             if not saved and run_dir.exists():  # crashed before its first checkpoint
                 shutil.rmtree(run_dir)
-            rows.append(train(config, run_dir, resume=bool(saved), say=say, **train_kwargs))
+            resume = bool(saved)
+            rows.append(
+                train(config, run_dir, resume, say=say, time_after_compile=True, **train_kwargs)
+            )
         done.add(cell.run_dir())
         _write_index(sweep_dir, base, grid, done)
     return rows

@@ -399,6 +399,7 @@ def train(
     stop_after: int | None = None,
     until_mu: float | None = None,
     saved: bool = False,
+    time_after_compile: bool = False,
 ) -> dict:
     """Train (or continue) a run in `run_dir`. Returns the last metrics row.
 
@@ -413,7 +414,9 @@ def train(
     staged run (mjx_skills/stages.py) changes its settings; the row returned then says
     `reached_until_mu` (a signal or the time limit in that iteration stops it instead).
     config.until_success ends it, with a checkpoint, after an evaluation that succeeds that
-    often at mu = 1.
+    often at mu = 1. `time_after_compile` starts config.max_minutes' clock after this
+    call's first iteration (its compile): a sweep's cells then get the same training time
+    whichever of them paid for a cold compile cache.
     """
     run_dir = pathlib.Path(run_dir)
     run = Run.build(config, devices, task_defaults=not saved)
@@ -425,7 +428,7 @@ def train(
     batch = config.ppo.env_steps_per_iteration
     best_so_far = best_score(run_dir) if resume else None
     r_bar, judged = config.curriculum_r_bar(), config.judged_metric()
-    t_start = last_save = time.perf_counter()
+    t_start = t_limit = last_save = time.perf_counter()
     row: dict = {}
     try:
         with stop_on_signals() as flag, ThreadPoolExecutor(1) as worker:
@@ -447,11 +450,13 @@ def train(
                 }
                 if it == start + 1:
                     row["compile_s"] = dt
+                    if time_after_compile:
+                        t_limit = time.perf_counter()
                 # read the flag once: a signal arriving later in this iteration is handled
                 # at the next boundary, so "saved at N" is never said without the save
                 stop = flag["stop"]
                 out_of_time = config.max_minutes and (
-                    time.perf_counter() - t_start >= 60.0 * config.max_minutes
+                    time.perf_counter() - t_limit >= 60.0 * config.max_minutes
                 )
                 enough = stop_after and it - start >= stop_after
                 reached = until_mu is not None and row["mu"] >= until_mu - threshold.ON_TOP

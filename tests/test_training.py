@@ -713,6 +713,13 @@ def test_time_limit_stops_with_a_checkpoint_and_resumes(cfg, tmp_path):
     assert row["iteration"] == ITERATIONS
 
 
+def test_time_limit_after_compile_spares_the_first_iteration(cfg, tmp_path):
+    """A sweep's clock starts after the compile: the same limit that stops a plain run at
+    its first iteration (above) lets this one run its second, then stops it."""
+    row = train(override(cfg, max_minutes=1e-6), tmp_path, say=quiet, time_after_compile=True)
+    assert row["iteration"] == 2 and checkpoint.steps(tmp_path) == [2]
+
+
 @pytest.mark.parametrize(
     "row, until, learned",
     [
