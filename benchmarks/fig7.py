@@ -4,32 +4,59 @@ to reach 25 / 50 / 100 % of the curriculum.
 
     python benchmarks/fig7.py                                 # running_jump, 2 seeds
     python benchmarks/fig7.py --steps 100000000 --max-minutes 3 --seeds 2
+    python benchmarks/fig7.py --obs full --steps 250000000 --archive DIR_FO   # a part
+    python benchmarks/fig7.py --report DIR_FO DIR_RO          # the parts as one study
 
 Every run gets the same env-step budget (the paper's x axis); `--max-minutes` also caps
-each run's wall time (the large network is slower per step), and a run that stopped there
-says so in the table (`capped`). Writes benchmarks/results/fig7_<task>.json and
-fig7_<task>.png; the runs stay under --sweep-dir (a sweep dir: `mjx-skills plot` and
-notebooks/curriculum_curves.ipynb read it; running the same command again continues it).
+each run's training time after its first iteration (the large network is slower per
+step), and a run that stopped there says so in the table (`capped`). Writes
+benchmarks/results/fig7_<task>.json and fig7_<task>.png; the runs stay under --sweep-dir
+(a sweep dir: `mjx-skills plot` and notebooks/curriculum_curves.ipynb read it; running
+the same command again continues it).
+
+A study longer than one sitting on the GPU runs as parts (`--obs`, `--net`: a part of the
+grid, into its own sweep dir, with its `part.json`); `--archive DIR` keeps a part small
+enough to commit (each run's config and its metrics gzipped, rounded to 5 significant
+digits, only the columns the figure, the table and the notebooks read), and `--report`
+builds the study from parts with equal budgets, without training.
 """
 
 from __future__ import annotations
 
 import argparse
+import datetime
+import gzip
 import json
 import pathlib
 import shlex
+import shutil
 import sys
 import time
 
-import jax
 from skills import code_revision  # benchmarks/ is this script's sys.path[0]
 
 from mjx_skills.config import PRESETS, override, with_default_impl
-from mjx_skills.logs import read_metrics
-from mjx_skills.plots import plot, run_dirs, steps_to_table
+from mjx_skills.logs import CONFIG, METRICS, read_metrics
+from mjx_skills.plots import SWEEP_INDEX, plot, run_dirs, steps_to_table
 from mjx_skills.sweep import cells, run_sweep
 
 RESULTS = pathlib.Path(__file__).parent / "results"
+PART = "part.json"  # what trained a sweep dir: device, impl, minutes, command, commit
+# the metrics columns an archived run keeps (and every reward/ term)
+KEPT = (
+    "iteration",
+    "env_steps",
+    "wall_s",
+    "steps_per_s",
+    "compile_s",
+    "mu",
+    "curriculum_value",
+    "curriculum_success",
+    "curriculum_return",
+    "episode_return",
+    "success_rate",
+    "episode_length",
+)
 
 
 def add_first_stage(table: dict, dirs: list[pathlib.Path], task: str) -> None:
@@ -51,59 +78,145 @@ def add_first_stage(table: dict, dirs: list[pathlib.Path], task: str) -> None:
         group["reached_obstacle"] = f"{len(hit)}/{len(group['runs'])}"
 
 
-def main() -> None:
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--task", default="running_jump")
-    p.add_argument("--seeds", type=int, default=2)
-    p.add_argument("--steps", type=int, default=150_000_000, help="env steps per run")
-    p.add_argument("--max-minutes", type=float, default=0.0, help="wall cap per run (0: none)")
-    p.add_argument("--preset", default="gpu", choices=sorted(PRESETS))
-    p.add_argument("--num-envs", type=int, dest="num_envs")
-    p.add_argument("--sweep-dir", type=pathlib.Path, default=pathlib.Path("runs/fig7"))
-    p.add_argument("--out-dir", type=pathlib.Path, default=RESULTS)
-    a = p.parse_args()
+def _round(v):
+    return float(f"{v:.5g}") if isinstance(v, float) else v
+
+
+def archive(sweep_dir: pathlib.Path, dest: pathlib.Path) -> None:
+    """A copy of `sweep_dir` to commit: its index and part.json, each run's config and
+    its metrics.jsonl.gz (the KEPT columns and reward terms, 5 significant digits)."""
+    dest.mkdir(parents=True, exist_ok=True)
+    for name in (SWEEP_INDEX, PART):
+        shutil.copy2(sweep_dir / name, dest / name)
+    for run in run_dirs([sweep_dir]):
+        out = dest / run.name
+        out.mkdir(exist_ok=True)
+        shutil.copy2(run / CONFIG, out / CONFIG)
+        rows = [
+            {k: _round(v) for k, v in r.items() if k in KEPT or k.startswith("reward/")}
+            for r in read_metrics(run)
+        ]
+        text = "".join(json.dumps(r) + "\n" for r in rows)
+        (out / (METRICS + ".gz")).write_bytes(gzip.compress(text.encode(), mtime=0))
+
+
+def read_parts(sweeps: list[pathlib.Path]) -> tuple[str, int, list[dict]]:
+    """The task, the env-step budget per run and the part.json of each sweep dir; a study
+    only compares runs of one task with one budget, so parts that differ are refused."""
+    indexes, parts = [], []
+    for s in sweeps:
+        if not (s / SWEEP_INDEX).is_file() or not (s / PART).is_file():
+            sys.exit(f"fig7.py: {s} is not a fig7 sweep dir (no {SWEEP_INDEX} or {PART})")
+        indexes.append(json.loads((s / SWEEP_INDEX).read_text()))
+        parts.append(json.loads((s / PART).read_text()) | {"sweep": s.name})
+    tasks = {i["task"] for i in indexes}
+    budgets = {i["total_steps"] for i in indexes}
+    if len(tasks) > 1 or len(budgets) > 1:
+        sys.exit(f"fig7.py: the parts differ in task {sorted(tasks)} or budget {sorted(budgets)}")
+    return tasks.pop(), budgets.pop(), parts
+
+
+def report(sweeps: list[pathlib.Path], out_dir: pathlib.Path) -> pathlib.Path:
+    """fig7_<task>.json and .png of the sweep dirs (the parts of one study)."""
+    task, steps, parts = read_parts(sweeps)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    figure = out_dir / f"fig7_{task}.png"
+    plot(sweeps, figure)
+    dirs = run_dirs(sweeps)
+    table = steps_to_table(dirs)
+    add_first_stage(table, dirs, task)
+    for group in table.values():
+        for run in group["runs"].values():
+            run["capped"] = run["env_steps"] < steps
+
+    def shared(key: str):  # one value where the parts agree, else each part's
+        values = [p.get(key) for p in parts]
+        return values[0] if len(set(map(str, values))) == 1 else values
+
+    result = {
+        "task": task,
+        "device": shared("device"),
+        "num_envs": shared("num_envs"),
+        "impl": shared("impl"),
+        "steps_per_run": steps,
+        "max_minutes_per_run": shared("max_minutes"),
+        "seeds": sorted({json.loads((d / CONFIG).read_text())["seed"] for d in dirs}),
+        "minutes_total": round(sum(p["minutes"] for p in parts), 2),
+        "variants": table,
+        "figure": figure.name,
+        "parts": parts,
+    }
+    out = out_dir / f"fig7_{task}.json"
+    out.write_text(json.dumps(result, indent=2) + "\n")
+    for name, group in table.items():
+        print(name, group["mean_steps_to"], group["reached"], group.get("mean_steps_to_obstacle"))
+    print(f"wrote {out} and {figure}")
+    return out
+
+
+def train_part(a: argparse.Namespace) -> None:
+    """Train the cells of the grid that --obs and --net name into a.sweep_dir."""
+    import jax  # only here: --report runs anywhere
 
     base = override(
         PRESETS[a.preset],
         task=a.task,
         total_steps=a.steps,
         max_minutes=a.max_minutes,
+        eval_every=a.eval_every,
         **{"ppo.num_envs": a.num_envs},
     )
     base = with_default_impl(base, len(jax.local_devices()))
-    grid = cells(["full", "reduced"], ["small", "large"], a.seeds)
+    grid = cells(a.obs.split(","), a.net.split(","), a.seeds)
     t0 = time.perf_counter()
     run_sweep(base, a.sweep_dir, grid, say=lambda line: print(line, flush=True))
-    minutes = (time.perf_counter() - t0) / 60.0
-
-    a.out_dir.mkdir(parents=True, exist_ok=True)
-    figure = a.out_dir / f"fig7_{a.task}.png"
-    plot([a.sweep_dir], figure)
-    dirs = run_dirs([a.sweep_dir])
-    table = steps_to_table(dirs)
-    add_first_stage(table, dirs, a.task)
-    for group in table.values():
-        for run in group["runs"].values():
-            run["capped"] = run["env_steps"] < a.steps
-    result = {
-        "task": a.task,
+    part = {
+        "obs": a.obs,
+        "net": a.net,
         "device": jax.devices()[0].device_kind,
         "num_envs": base.ppo.num_envs,
         "impl": base.env.impl,
-        "steps_per_run": a.steps,
-        "max_minutes_per_run": a.max_minutes,
-        "seeds": a.seeds,
-        "minutes_total": round(minutes, 2),
-        "variants": table,
-        "figure": figure.name,
+        "max_minutes": a.max_minutes,
+        "eval_every": a.eval_every,
+        "minutes": round((time.perf_counter() - t0) / 60.0, 2),
         "command": shlex.join(["python", "benchmarks/fig7.py", *sys.argv[1:]]),
         "commit": code_revision(),
+        "date": datetime.date.today().isoformat(),
     }
-    out = a.out_dir / f"fig7_{a.task}.json"
-    out.write_text(json.dumps(result, indent=2) + "\n")
-    for name, group in table.items():
-        print(name, group["mean_steps_to"], group["reached"], group.get("mean_steps_to_obstacle"))
-    print(f"wrote {out} and {figure}")
+    (a.sweep_dir / PART).write_text(json.dumps(part, indent=2) + "\n")
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--task", default="running_jump")
+    p.add_argument("--obs", default="full,reduced", help="the grid's observation variants")
+    p.add_argument("--net", default="small,large", help="the grid's networks")
+    p.add_argument("--seeds", type=int, default=2)
+    p.add_argument("--steps", type=int, default=150_000_000, help="env steps per run")
+    p.add_argument(
+        "--max-minutes", type=float, default=0.0, help="training time cap per run (0: none)"
+    )
+    # the curves read the training episodes; evaluations every 25 iterations took ~a fifth
+    # of a running jump's wall time on an H100, so the study evaluates only at the end
+    p.add_argument("--eval-every", type=int, default=0, help="iterations between evaluations")
+    p.add_argument("--preset", default="gpu", choices=sorted(PRESETS))
+    p.add_argument("--num-envs", type=int, dest="num_envs")
+    p.add_argument("--sweep-dir", type=pathlib.Path, default=pathlib.Path("runs/fig7"))
+    p.add_argument("--out-dir", type=pathlib.Path, default=RESULTS)
+    p.add_argument("--archive", type=pathlib.Path, help="keep the sweep dir, small, here")
+    p.add_argument(
+        "--report", type=pathlib.Path, nargs="+", help="sweep dirs to report on, no training"
+    )
+    a = p.parse_args()
+    if a.report and a.archive and len(a.report) != 1:
+        p.error("--archive keeps one sweep dir: give --report one")
+    if not a.report:
+        train_part(a)
+    sweeps = a.report or [a.sweep_dir]
+    if a.archive:
+        archive(sweeps[0], a.archive)
+        print(f"kept {sweeps[0]} in {a.archive}")
+    report(sweeps, a.out_dir)
 
 
 if __name__ == "__main__":

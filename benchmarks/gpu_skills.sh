@@ -3,7 +3,8 @@
 # job as $OUT/JOB.tgz (JOB: below; `skills` unless named): its skills.json, curriculum
 # PNGs, log and run dirs, for render/eval here (`tar xzf JOB.tgz` gives results/, log and
 # runs/). With `fig7` first, run the Fig. 7 study instead (benchmarks/fig7.py; its sweep
-# comes back without checkpoints). With `perf` first, run the performance grid instead
+# comes back without checkpoints, and small, to commit, as results/fig7_part: a part of a
+# study too long for one call, e.g. `fig7 --obs full`, joins the others with --report). With `perf` first, run the performance grid instead
 # (benchmarks/throughput.py; results/throughput.json) and then MuJoCo Playground's Go1
 # joystick as the peer (../shared/bench/anchor_go1.py, outside the checkout: copy it to
 # .bench/ and carry that; it runs where the playground wheel is installed: carry that in .wp/
@@ -107,7 +108,7 @@ train() {  # run from outside the repo: the checkout's mjx_skills/ would shadow 
   elif [ "${1:-}" = fig7 ]; then
     shift
     (cd /tmp && python3 "$repo/benchmarks/fig7.py" "$@" --sweep-dir "$dir/runs/fig7" \
-      --out-dir "$dir/results")
+      --out-dir "$dir/results" --archive "$dir/results/fig7_part")
   else
     (cd /tmp && python3 "$repo/benchmarks/skills.py" "$@" --runs-dir "$dir/runs" \
       --out "$dir/results/skills.json")

@@ -3,6 +3,7 @@ the curriculum curve (curriculum.png). Notebooks and `plot` read the same files.
 
 from __future__ import annotations
 
+import gzip
 import json
 import math
 import pathlib
@@ -22,11 +23,18 @@ def _clean(v: Any) -> Any:
 
 
 def read_metrics(run_dir: pathlib.Path) -> list[dict]:
+    """The run's rows; from metrics.jsonl.gz where only that is there (a run kept under
+    benchmarks/results/ has its metrics gzipped)."""
     path = pathlib.Path(run_dir) / METRICS
-    if not path.exists():
+    packed = path.with_name(METRICS + ".gz")
+    if path.exists():
+        text = path.read_text()
+    elif packed.exists():
+        text = gzip.decompress(packed.read_bytes()).decode()
+    else:
         return []
     rows = []
-    for line in path.read_text().splitlines():
+    for line in text.splitlines():
         try:
             rows.append(json.loads(line))
         except json.JSONDecodeError:  # a line cut short by a crash

@@ -1,10 +1,13 @@
-"""benchmarks/fig7.py's table of the running jump's first stage: the env steps each run
-took to raise the obstacle's top to the floor (the paper's third Fig. 7 finding)."""
+"""benchmarks/fig7.py: its table of the running jump's first stage (the env steps each run
+took to raise the obstacle's top to the floor: the paper's third Fig. 7 finding), and a
+study built from parts run apart (kept small with --archive, joined with --report)."""
 
 from __future__ import annotations
 
+import gzip
 import json
 
+import pytest
 from bench_scripts import benchmark_script
 
 from mjx_skills.config import PRESETS, override
@@ -13,12 +16,14 @@ from mjx_skills.curricula.running_jump import obstacle_height as height
 fig7 = benchmark_script("fig7")
 
 
-def fake_run(path, mus, obstacle_height=0.40):
+def fake_run(path, mus, obstacle_height=0.40, obs="full", seed=0):
     """A run dir with a running jump config and one metrics row per mu, 1000 steps apart,
     each with the obstacle's height there as its curriculum value (as training logs it)."""
     path.mkdir(parents=True)
     options = (("obstacle_height", obstacle_height),)
-    config = override(PRESETS["tiny"], task="running_jump", task_options=options)
+    config = override(
+        PRESETS["tiny"], task="running_jump", task_options=options, seed=seed, **{"env.obs": obs}
+    )
     (path / "config.json").write_text(json.dumps(config.to_dict()))
     rows = [
         {
@@ -26,6 +31,8 @@ def fake_run(path, mus, obstacle_height=0.40):
             "env_steps": 1000 * i,
             "mu": m,
             "curriculum_value": height(m, obstacle_height),
+            "loss/v_loss": 0.5,
+            "reward/forward_velocity": 1 / 3,
         }
         for i, m in enumerate(mus)
     ]
@@ -55,3 +62,52 @@ def test_other_tasks_get_no_first_stage_column(tmp_path):
     table = {"fo-sn": {"runs": {}}}
     fig7.add_first_stage(table, [], "backflip")
     assert table == {"fo-sn": {"runs": {}}}
+
+
+def fake_part(path, obs, total_steps=3000, minutes=1.5):
+    """A sweep dir as `fig7.py --obs OBS` leaves it: two seeds, the index, part.json."""
+    tag = {"full": "fo", "reduced": "ro"}[obs]
+    names = [f"{tag}-sn-seed{s}" for s in (0, 1)]
+    fake_run(path / names[0], [0.0, 0.2, 0.5, 1.0], obs=obs)
+    fake_run(path / names[1], [0.0, 0.1, 0.3], obs=obs, seed=1)
+    runs = [{"run_dir": n, "finished": True} for n in names]
+    index = {"task": "running_jump", "total_steps": total_steps, "runs": runs}
+    (path / "sweep.json").write_text(json.dumps(index))
+    part = {"obs": obs, "device": "cpu", "impl": "jax", "num_envs": 8, "minutes": minutes}
+    (path / "part.json").write_text(json.dumps(part))
+    return path
+
+
+def test_a_study_from_two_parts_one_kept_small(tmp_path):
+    full = fake_part(tmp_path / "fo", "full")
+    reduced = fake_part(tmp_path / "ro", "reduced", minutes=2.25)
+    kept = tmp_path / "results" / "fo"
+    fig7.archive(full, kept)
+    assert not (kept / "fo-sn-seed0" / "metrics.jsonl").exists()
+    rows = gzip.decompress((kept / "fo-sn-seed0" / "metrics.jsonl.gz").read_bytes())
+    row = json.loads(rows.decode().splitlines()[1])  # loss/ dropped, 5 significant digits
+    assert row == {
+        "iteration": 1,
+        "env_steps": 1000,
+        "mu": 0.2,
+        "curriculum_value": pytest.approx(height(0.2, 0.40), abs=1e-5),
+        "reward/forward_velocity": 0.33333,
+    }
+
+    out = fig7.report([kept, reduced], tmp_path / "out")
+    result = json.loads(out.read_text())
+    assert (tmp_path / "out" / "fig7_running_jump.png").stat().st_size > 0
+    assert sorted(result["variants"]) == ["fo-sn", "ro-sn"]
+    assert result["minutes_total"] == 3.75 and result["seeds"] == [0, 1]
+    assert (result["device"], result["steps_per_run"]) == ("cpu", 3000)
+    fo = result["variants"]["fo-sn"]  # read back from the kept, gzipped metrics
+    assert fo["runs"]["fo/fo-sn-seed0"]["steps_to"] == {"0.25": 2000, "0.5": 2000, "1": 3000}
+    assert fo["reached"]["1"] == "1/2" and fo["runs"]["fo/fo-sn-seed1"]["capped"]
+    assert not fo["runs"]["fo/fo-sn-seed0"]["capped"]
+
+
+def test_parts_with_different_budgets_are_not_one_study(tmp_path):
+    a = fake_part(tmp_path / "fo", "full", total_steps=4000)
+    b = fake_part(tmp_path / "ro", "reduced", total_steps=8000)
+    with pytest.raises(SystemExit, match="budget"):
+        fig7.report([a, b], tmp_path / "out")
