@@ -196,9 +196,9 @@ def main() -> None:
     p.add_argument(
         "--max-minutes", type=float, default=0.0, help="training time cap per run (0: none)"
     )
-    # the curves read the training episodes. The H100 running jump in skills.json spent 24 %
-    # of its time after compile outside its iterations' median rate, mostly on evaluations
-    # every 25 iterations (and checkpoints, a fork), so the study evaluates only at the end
+    # the curves read the training episodes, and the H100 running jump in skills.json spent
+    # 19 % of its time after compile (111 of 574 s) on evaluations every 25 iterations, so
+    # the study evaluates only at the end
     p.add_argument("--eval-every", type=int, default=0, help="iterations between evaluations")
     p.add_argument("--preset", default="gpu", choices=sorted(PRESETS))
     p.add_argument("--num-envs", type=int, dest="num_envs")
