@@ -33,7 +33,10 @@
 # `.wp/warpsite.K` (one piece) per call to the same warm machine, e.g. with each --wait of
 # a long job or `--carry`: each call keeps its piece, and the call that brings the last
 # unpacks them. Other wheels in .wp/ (playground) are kept and installed the same
-# way. Where warp is installed, skills and fig7 runs train on it from 8192 envs, as
+# way. A fresh machine's first warp run builds mujoco_warp's kernels (its first iteration
+# took 144-155 s on an H100, against 11-15 s once built): `--warp-cache` brings the built
+# kernel cache back as $OUT/warpcache.NN; copied into .wp/ here and carried like the warp
+# pieces, it is unpacked where warp reads it. Where warp is installed, skills and fig7 runs train on it from 8192 envs, as
 # `mjx-skills train` does (env.default_impl; `--set env.impl=jax` keeps jax).
 # Needs the wheels in .wheels/ (bash ../shared/bench/gpu_wheels.sh .wheels, then rm
 # .wheels/pyopengl-* .wheels/glfw-*: only rendering uses them, here it is 3.3 MB of the carry) and
@@ -82,6 +85,17 @@ install_extras() {  # warp once all its pieces came (--pack-warp); any other car
       touch /tmp/site/.warp
     else
       echo "warp: $(ls /tmp/wparts/warpsite.* | wc -l) pieces so far"
+    fi
+  fi
+  # warp's kernel cache from an earlier machine (--warp-cache, below): the first run then
+  # skips building mujoco_warp's kernels, ~130 s of a cold first iteration on an H100
+  if ls /tmp/wparts/warpcache.* >/dev/null 2>&1 && [ ! -f /tmp/.warpcache ]; then
+    cat /tmp/wparts/warpcache.* >/tmp/warpcache.tar.xz
+    mkdir -p "$HOME/.cache/warp"
+    if python3 -c "$UNPACK_WHOLE" /tmp/warpcache.tar.xz "$HOME/.cache/warp"; then
+      touch /tmp/.warpcache
+    else
+      echo "warp's kernel cache: $(ls /tmp/wparts/warpcache.* | wc -l) pieces so far"
     fi
   fi
   for w in /tmp/wparts/*.whl; do
@@ -195,6 +209,14 @@ case "${1:-}" in
     for l in "$jobs"/*/log; do
       if [ -f "$l" ]; then echo "== $l"; tail -n 2 "$l"; fi
     done
+    ;;
+  --warp-cache)  # warp's kernel cache, as this machine's runs built it, back in pieces
+    # under a returned file's 16 MiB, $OUT/warpcache.00, .01, ...: copy them into .wp/ here
+    # and carry them (one a call, as the warp pieces) to a later machine with the same warp
+    python3 -c 'import sys, tarfile; tarfile.open(sys.argv[1], "w:xz").add(sys.argv[2], ".")' \
+      /tmp/warpcache.tar.xz "$HOME/.cache/warp"
+    split -b 15M -d -a 2 /tmp/warpcache.tar.xz "$OUT/warpcache."
+    du -sh "$HOME/.cache/warp" && ls -la "$OUT"
     ;;
   --start)
     shift
