@@ -36,8 +36,9 @@
 # way. A fresh machine's first warp run builds mujoco_warp's kernels (its first iteration
 # took 144-155 s on an H100, against 11-15 s once built): `--warp-cache` brings the built
 # kernel cache back as $OUT/warpcache.NN; copied into .wp/ here and carried like the warp
-# pieces, it is unpacked where warp reads it. Where warp is installed, skills and fig7 runs train on it from 8192 envs, as
-# `mjx-skills train` does (env.default_impl; `--set env.impl=jax` keeps jax).
+# pieces, it is unpacked where warp reads it. Where warp is installed, skills and fig7 runs
+# train on it from 8192 envs, as `mjx-skills train` does (env.default_impl; `--set
+# env.impl=jax` keeps jax).
 # Needs the wheels in .wheels/ (bash ../shared/bench/gpu_wheels.sh .wheels, then rm
 # .wheels/pyopengl-* .wheels/glfw-*: only rendering uses them, here it is 3.3 MB of the carry) and
 # runs from the repo root. The tree (~31.5 MB) and .wheels/ (~35.4 MB) come to 66.9 of a call's
