@@ -37,7 +37,7 @@ from skills import code_revision  # benchmarks/ is this script's sys.path[0]
 
 from mjx_skills.config import PRESETS, override, with_default_impl
 from mjx_skills.logs import CONFIG, METRICS, read_metrics
-from mjx_skills.plots import SWEEP_INDEX, plot, run_dirs, steps_to_table
+from mjx_skills.plots import SWEEP_INDEX, mean_over_reached, plot, run_dirs, steps_to_table
 from mjx_skills.sweep import cells, run_sweep
 
 RESULTS = pathlib.Path(__file__).parent / "results"
@@ -68,14 +68,12 @@ def add_first_stage(table: dict, dirs: list[pathlib.Path], task: str) -> None:
         return
     runs = {f"{d.parent.name}/{d.name}": d for d in dirs}
     for group in table.values():
-        hit = []
         for key, run in group["runs"].items():
             rows = read_metrics(runs[key])
             at_floor = (r["env_steps"] for r in rows if r.get("curriculum_value", -1.0) >= -1e-6)
             run["steps_to_obstacle"] = next(at_floor, None)
-            hit += [run["steps_to_obstacle"]] if run["steps_to_obstacle"] is not None else []
-        group["mean_steps_to_obstacle"] = round(sum(hit) / len(hit)) if hit else None
-        group["reached_obstacle"] = f"{len(hit)}/{len(group['runs'])}"
+        steps = [run["steps_to_obstacle"] for run in group["runs"].values()]
+        group["mean_steps_to_obstacle"], group["reached_obstacle"] = mean_over_reached(steps)
 
 
 def _round(v):

@@ -122,8 +122,8 @@ def steps_to(rows: list[dict], fraction: float) -> int | None:
 
 def steps_to_table(dirs: list[pathlib.Path], fractions=FRACTIONS) -> dict[str, dict]:
     """Per label (runs that differ only by seed): each run's env steps to reach each
-    fraction of the curriculum, and the mean over the runs that got there (with how many
-    did: a mean over the lucky seeds alone would flatter a variant)."""
+    fraction of the curriculum, and the mean over the runs that got there with how many
+    did (mean_over_reached)."""
     keys = {f: f"{f:g}" for f in fractions}  # JSON keys: "0.25", "0.5", "1"
     configs = [json.loads((d / CONFIG).read_text()) for d in dirs]
     groups: dict[str, dict] = defaultdict(lambda: {"runs": {}})
@@ -139,10 +139,16 @@ def steps_to_table(dirs: list[pathlib.Path], fractions=FRACTIONS) -> dict[str, d
         runs = list(group["runs"].values())
         group["mean_steps_to"], group["reached"] = {}, {}
         for k in keys.values():
-            hit = [r["steps_to"][k] for r in runs if r["steps_to"][k] is not None]
-            group["mean_steps_to"][k] = round(sum(hit) / len(hit)) if hit else None
-            group["reached"][k] = f"{len(hit)}/{len(runs)}"
+            steps = [r["steps_to"][k] for r in runs]
+            group["mean_steps_to"][k], group["reached"][k] = mean_over_reached(steps)
     return dict(sorted(groups.items()))
+
+
+def mean_over_reached(steps: list[int | None]) -> tuple[int | None, str]:
+    """The mean env steps of the runs that got there (None: none did) and how many did
+    ("1/2"), side by side: a mean over the lucky seeds alone would flatter a variant."""
+    hit = [s for s in steps if s is not None]
+    return (round(sum(hit) / len(hit)) if hit else None), f"{len(hit)}/{len(steps)}"
 
 
 def y_label(dirs: list[pathlib.Path], y: str) -> str:
