@@ -98,19 +98,25 @@ def archive(sweep_dir: pathlib.Path, dest: pathlib.Path) -> None:
         (out / (METRICS + ".gz")).write_bytes(gzip.compress(text.encode(), mtime=0))
 
 
+def _refuse(message: str) -> None:
+    """One line and exit code 2, as the CLI's bad input gets."""
+    print(f"fig7.py: {message}", file=sys.stderr)
+    sys.exit(2)
+
+
 def read_parts(sweeps: list[pathlib.Path]) -> tuple[str, int, list[dict]]:
     """The task, the env-step budget per run and the part.json of each sweep dir; a study
     only compares runs of one task with one budget, so parts that differ are refused."""
     indexes, parts = [], []
     for s in sweeps:
         if not (s / SWEEP_INDEX).is_file() or not (s / PART).is_file():
-            sys.exit(f"fig7.py: {s} is not a fig7 sweep dir (no {SWEEP_INDEX} or {PART})")
+            _refuse(f"{s} is not a fig7 sweep dir (no {SWEEP_INDEX} or {PART})")
         indexes.append(json.loads((s / SWEEP_INDEX).read_text()))
         parts.append(json.loads((s / PART).read_text()) | {"sweep": s.name})
     tasks = {i["task"] for i in indexes}
     budgets = {i["total_steps"] for i in indexes}
     if len(tasks) > 1 or len(budgets) > 1:
-        sys.exit(f"fig7.py: the parts differ in task {sorted(tasks)} or budget {sorted(budgets)}")
+        _refuse(f"the parts differ in task {sorted(tasks)} or budget {sorted(budgets)}")
     return tasks.pop(), budgets.pop(), parts
 
 
@@ -212,6 +218,7 @@ def main() -> None:
     if not a.report:
         train_part(a)
     sweeps = a.report or [a.sweep_dir]
+    read_parts(sweeps)  # each a fig7 sweep dir, one task and budget: before archiving
     if a.archive:
         archive(sweeps[0], a.archive)
         print(f"kept {sweeps[0]} in {a.archive}")

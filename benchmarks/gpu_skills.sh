@@ -4,7 +4,8 @@
 # PNGs, log and run dirs, for render/eval here (`tar xzf JOB.tgz` gives results/, log and
 # runs/). With `fig7` first, run the Fig. 7 study instead (benchmarks/fig7.py; its sweep
 # comes back without checkpoints, and small, to commit, as results/fig7_part: a part of a
-# study too long for one call, e.g. `fig7 --obs full`, joins the others with --report). With `perf` first, run the performance grid instead
+# study too long for one call, e.g. `fig7 --obs full`, joins the others with --report).
+# With `perf` first, run the performance grid instead
 # (benchmarks/throughput.py; results/throughput.json) and then MuJoCo Playground's Go1
 # joystick as the peer (../shared/bench/anchor_go1.py, outside the checkout: copy it to
 # .bench/ and carry that; it runs where the playground wheel is installed: carry that in .wp/

@@ -106,8 +106,13 @@ def test_a_study_from_two_parts_one_kept_small(tmp_path):
     assert not fo["runs"]["fo/fo-sn-seed0"]["capped"]
 
 
-def test_parts_with_different_budgets_are_not_one_study(tmp_path):
+def test_parts_with_different_budgets_are_not_one_study(tmp_path, capsys):
     a = fake_part(tmp_path / "fo", "full", total_steps=4000)
     b = fake_part(tmp_path / "ro", "reduced", total_steps=8000)
-    with pytest.raises(SystemExit, match="budget"):
+    with pytest.raises(SystemExit) as stop:
         fig7.report([a, b], tmp_path / "out")
+    assert stop.value.code == 2
+    assert capsys.readouterr().err == (
+        "fig7.py: the parts differ in task ['running_jump'] or budget [4000, 8000]\n"
+    )
+    assert not (tmp_path / "out").exists()
