@@ -42,7 +42,9 @@ from mjx_skills.sweep import cells, run_sweep
 
 RESULTS = pathlib.Path(__file__).parent / "results"
 PART = "part.json"  # what trained a sweep dir: device, impl, minutes, command, commit
-# the metrics columns an archived run keeps (and every reward/ term)
+# the metrics columns an archived run keeps, and those under KEPT_PREFIXES: the reward
+# terms and the evaluations (`plot --y success`, the notebooks' success curves)
+KEPT_PREFIXES = ("reward/", "eval/", "eval_mu1/")
 KEPT = (
     "iteration",
     "env_steps",
@@ -82,7 +84,8 @@ def _round(v):
 
 def archive(sweep_dir: pathlib.Path, dest: pathlib.Path) -> None:
     """A copy of `sweep_dir` to commit: its index and part.json, each run's config and
-    its metrics.jsonl.gz (the KEPT columns and reward terms, 5 significant digits)."""
+    its metrics.jsonl.gz (the KEPT columns, reward terms and evaluations, 5 significant
+    digits)."""
     dest.mkdir(parents=True, exist_ok=True)
     for name in (SWEEP_INDEX, PART):
         shutil.copy2(sweep_dir / name, dest / name)
@@ -91,7 +94,7 @@ def archive(sweep_dir: pathlib.Path, dest: pathlib.Path) -> None:
         out.mkdir(exist_ok=True)
         shutil.copy2(run / CONFIG, out / CONFIG)
         rows = [
-            {k: _round(v) for k, v in r.items() if k in KEPT or k.startswith("reward/")}
+            {k: _round(v) for k, v in r.items() if k in KEPT or k.startswith(KEPT_PREFIXES)}
             for r in read_metrics(run)
         ]
         text = "".join(json.dumps(r) + "\n" for r in rows)
@@ -218,11 +221,10 @@ def main() -> None:
     if not a.report:
         train_part(a)
     sweeps = a.report or [a.sweep_dir]
-    read_parts(sweeps)  # each a fig7 sweep dir, one task and budget: before archiving
+    report(sweeps, a.out_dir)  # first: it refuses what is not a fig7 part
     if a.archive:
         archive(sweeps[0], a.archive)
         print(f"kept {sweeps[0]} in {a.archive}")
-    report(sweeps, a.out_dir)
 
 
 if __name__ == "__main__":

@@ -36,6 +36,7 @@ def fake_run(path, mus, obstacle_height=0.40, obs="full", seed=0):
         }
         for i, m in enumerate(mus)
     ]
+    rows[-1]["eval/success_rate"] = 0.25  # the evaluation at the end
     (path / "metrics.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows))
     return path
 
@@ -93,6 +94,7 @@ def test_a_study_from_two_parts_one_kept_small(tmp_path):
         "curriculum_value": pytest.approx(height(0.2, 0.40), abs=1e-5),
         "reward/forward_velocity": 0.33333,
     }
+    assert json.loads(rows.decode().splitlines()[-1])["eval/success_rate"] == 0.25
 
     out = fig7.report([kept, reduced], tmp_path / "out")
     result = json.loads(out.read_text())
