@@ -21,6 +21,9 @@
 # Longer than one call (the device's 10-minute limit), on a machine kept warm:
 #   bash benchmarks/gpu_skills.sh --start TASK...   # install, launch detached, return
 #   bash benchmarks/gpu_skills.sh --wait SECONDS    # follow the logs; collect once all done
+# Each --wait and --carry call also brings back what the jobs have done so far ($OUT/JOB.tgz,
+# below): the machine can be taken back between calls, and then only that stretch is lost.
+# Keep the device's calls to these two while jobs run, so every call leaves a copy here.
 # Several detached jobs share the GPU when each has a name (SKILLS_JOB, default `skills`):
 #   SKILLS_JOB=lr1e-3 bash benchmarks/gpu_skills.sh --start backflip --set ppo.learning_rate=1e-3
 # A staged recipe (mjx_skills/stages.py) by name, or a file by its path from the repo root:
@@ -211,6 +214,7 @@ case "${1:-}" in
     for l in "$jobs"/*/log; do
       if [ -f "$l" ]; then echo "== $l"; tail -n 2 "$l"; fi
     done
+    collect  # as --wait does: a machine taken back later loses only what came after
     ;;
   --warp-cache)  # warp's kernel cache, as this machine's runs built it, back in pieces
     # under a returned file's 16 MiB, $OUT/warpcache.00, .01, ...: copy them into .wp/ here
