@@ -7,6 +7,7 @@ import gzip
 import json
 import math
 import pathlib
+from concurrent.futures import ThreadPoolExecutor
 from typing import Any
 
 METRICS = "metrics.jsonl"
@@ -45,6 +46,12 @@ def read_metrics(run_dir: pathlib.Path) -> list[dict]:
 class RunLog:
     """Appends iteration rows to metrics.jsonl and TensorBoard.
 
+    metrics.jsonl is written and flushed at once, so a checkpoint never runs ahead of its
+    log. TensorBoard's summaries are built on a background thread, in order, while the
+    next iteration runs on the device: for the wall backflip's 43 columns they took ~6 ms
+    of the training thread's time a row on a 2-core CPU, against ~0.1 s an iteration at
+    128 envs on a GPU. A failure there is raised at the next row or at close.
+
     On resume, rows past the restored iteration (written after the last checkpoint) are
     dropped, so the log matches the state the run continues from.
     """
@@ -59,27 +66,47 @@ class RunLog:
             tmp.replace(path)
         self._file = path.open("a")
         self._tb = None
+        self._error: Exception | None = None
         try:
             from tensorboardX import SummaryWriter
 
             self._tb = SummaryWriter(str(self.run_dir / "tb"))
+            self._worker = ThreadPoolExecutor(1, thread_name_prefix="tensorboard")
         except ImportError:  # TensorBoard events are optional
             pass
 
     def write(self, row: dict[str, Any]) -> None:
+        self._raise_failure()
         row = {k: _clean(v) for k, v in row.items()}
         self._file.write(json.dumps(row) + "\n")
         self._file.flush()
         if self._tb is not None:
+            self._worker.submit(self._add_scalars, row)
+
+    def _add_scalars(self, row: dict[str, Any]) -> None:
+        try:
             step = row.get("env_steps", 0)
             for k, v in row.items():
                 if isinstance(v, (int, float)) and not isinstance(v, bool):
                     self._tb.add_scalar(k, v, step)
+        except Exception as e:  # noqa: BLE001 - raised in the training thread instead
+            self._error = self._error or e
+
+    def _raise_failure(self) -> None:
+        """Raise, once, what failed on the background thread."""
+        error, self._error = self._error, None
+        if error is not None:
+            raise error
 
     def close(self) -> None:
-        self._file.close()
-        if self._tb is not None:
-            self._tb.close()
+        """Finish the TensorBoard rows still queued, then close both files."""
+        try:
+            if self._tb is not None:
+                self._worker.shutdown(wait=True)
+                self._tb.close()
+        finally:
+            self._file.close()
+        self._raise_failure()
 
 
 def plot_curriculum(run_dir: pathlib.Path, quantity: str, unit: str) -> pathlib.Path:

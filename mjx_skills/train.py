@@ -340,17 +340,31 @@ def _start(
     )
 
 
+# curriculum.png is redrawn with a rolling checkpoint at most this often (and at the end):
+# a draw reads the whole log, 0.4-1.1 s for 100-3000 rows on a 2-core CPU
+# (host_overhead_cpu.json), and at 128 envs (~0.1 s an iteration on a GPU) with a
+# checkpoint every 50 iterations that was 5-15 % of a run's wall time
+CURVE_EVERY_S = 60.0
+
+
 def _save(
-    run: Run, run_dir: pathlib.Path, it: int, state, wall_s: float, best: dict | None = None
+    run: Run,
+    run_dir: pathlib.Path,
+    it: int,
+    state,
+    wall_s: float,
+    best: dict | None = None,
+    curve: bool = True,
 ) -> None:
-    """A rolling checkpoint (and the curriculum plot), or (`best`: its score and mu, kept
-    in the meta) the new best one. A failed write keeps what was saved before."""
+    """A rolling checkpoint (and, with `curve`, the curriculum plot), or (`best`: its score
+    and mu, kept in the meta) the new best one. A failed write keeps what was saved before."""
     meta = run.checkpoint_meta(it, wall_s)
     try:
         if best is None:
             checkpoint.save(run_dir, it, state, meta, keep=run.config.keep_checkpoints)
-            spec = run.env.task.curriculum
-            logs.plot_curriculum(run_dir, spec.quantity, spec.unit)
+            if curve:
+                spec = run.env.task.curriculum
+                logs.plot_curriculum(run_dir, spec.quantity, spec.unit)
         else:
             old = run_dir / checkpoint.BEST_DIR / str(it)
             if old.exists():  # from a run killed after it (the resume passed it again)
@@ -364,19 +378,41 @@ def _save(
         ) from None
 
 
-def curriculum_row(spec, curriculum: threshold.CurriculumState, metric: str = "return") -> dict:
+def curriculum_values(spec) -> Callable[[float], dict[str, float]]:
+    """mu -> the curriculum value in task units (`value`) and the further values the task
+    declares (`also`, e.g. assist_force_N), as floats, remembered per mu. The tasks write
+    these in jnp, for jit, so each call is an eager dispatch and sync per operation (the
+    wall backflip's cost 1.3 ms an iteration on a 2-core CPU, more on a GPU); mu moves only
+    at an advance, so each of its values is computed once."""
+
+    @functools.lru_cache(maxsize=256)
+    def remembered(mu: float) -> tuple[tuple[str, float], ...]:
+        fns = {"value": spec.value, **spec.also}
+        return tuple((k, float(f(mu))) for k, f in fns.items())
+
+    return lambda mu: dict(remembered(mu))
+
+
+def curriculum_row(
+    spec,
+    curriculum: threshold.CurriculumState,
+    metric: str = "return",
+    values: Callable[[float], dict[str, float]] | None = None,
+) -> dict:
     """mu, the curriculum value in task units (also under its quantity's name, e.g.
     target_speed, and any further values the task declares), the rule's window (the mean
     of the `metric` it judges, as `window_key(metric)`) and, with a patient retreat, its
-    streak of failing windows and the peak mu."""
+    streak of failing windows and the peak mu. `values`: `curriculum_values(spec)`, built
+    once by a caller that asks every iteration."""
     mu = float(np.mean(curriculum.mu))
-    value = float(spec.value(mu))
+    also = (values or curriculum_values(spec))(mu)
+    value = also.pop("value")
     window = float(curriculum.last_mean_return)  # what the rule compares with its threshold
     row = {
         "mu": mu,
         "curriculum_value": value,
         spec.quantity.replace(" ", "_"): value,
-        **{k: float(f(mu)) for k, f in spec.also.items()},  # e.g. assist_force_N
+        **also,
         window_key(metric): window if math.isfinite(window) else None,
         "curriculum_episodes": float(curriculum.last_episodes),
     }
@@ -428,7 +464,9 @@ def train(
     batch = config.ppo.env_steps_per_iteration
     best_so_far = best_score(run_dir) if resume else None
     r_bar, judged = config.curriculum_r_bar(), config.judged_metric()
+    values = curriculum_values(spec)
     t_start = t_limit = last_save = time.perf_counter()
+    last_curve = -math.inf  # the first rolling checkpoint draws curriculum.png
     row: dict = {}
     try:
         with stop_on_signals() as flag, ThreadPoolExecutor(1) as worker:
@@ -445,7 +483,7 @@ def train(
                     "env_steps": it * batch,
                     "wall_s": wall_offset + time.perf_counter() - t_start,
                     "steps_per_s": batch / dt,
-                    **curriculum_row(spec, curriculum, judged),
+                    **curriculum_row(spec, curriculum, judged, values),
                     **metrics_row(metrics),
                 }
                 if it == start + 1:
@@ -478,8 +516,10 @@ def train(
                     time.perf_counter() - last_save >= 60.0 * config.checkpoint_minutes
                 )
                 if it % config.checkpoint_every == 0 or last or timed or learned:
-                    _save(run, run_dir, it, state, row["wall_s"])
+                    curve = last or learned or time.perf_counter() - last_curve >= CURVE_EVERY_S
+                    _save(run, run_dir, it, state, row["wall_s"], curve=curve)
                     last_save = time.perf_counter()
+                    last_curve = last_save if curve else last_curve
                 if stop:
                     say(f"{stop}: saved checkpoint at iteration {it} in {run_dir}")
                     break

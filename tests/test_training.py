@@ -39,6 +39,7 @@ from conftest import TINY_ITERATIONS
 from helpers import quiet
 
 from mjx_skills import checkpoint, logs, ppo, stages
+from mjx_skills import train as train_module
 from mjx_skills.checkpoint import CheckpointError
 from mjx_skills.config import PRESETS, TrainConfig, override
 from mjx_skills.evaluate import load_run
@@ -718,6 +719,27 @@ def test_time_limit_after_compile_spares_the_first_iteration(cfg, tmp_path):
     its first iteration (above) lets this one run its second, then stops it."""
     row = train(override(cfg, max_minutes=1e-6), tmp_path, say=quiet, time_after_compile=True)
     assert row["iteration"] == 2 and checkpoint.steps(tmp_path) == [2]
+
+
+@pytest.mark.parametrize(
+    "every_s, drawn_after", [(1e9, [1, ITERATIONS]), (0.0, list(range(1, ITERATIONS + 1)))]
+)
+def test_the_curve_is_drawn_at_the_first_checkpoint_the_last_and_once_an_interval(
+    cfg, tmp_path, monkeypatch, every_s, drawn_after
+):
+    """curriculum.png costs ~0.4 s a draw: with a checkpoint at every iteration it is drawn
+    at the first and at the last, and between them once CURVE_EVERY_S has passed."""
+    real, drawn = logs.plot_curriculum, []
+
+    def plot(run_dir, quantity, unit):
+        drawn.append(len(logs.read_metrics(run_dir)))  # the rows it draws
+        return real(run_dir, quantity, unit)
+
+    monkeypatch.setattr(logs, "plot_curriculum", plot)
+    monkeypatch.setattr(train_module, "CURVE_EVERY_S", every_s)
+    train(override(cfg, checkpoint_every=1), tmp_path, say=quiet)
+    assert drawn == drawn_after
+    assert checkpoint.steps(tmp_path)[-1] == ITERATIONS and (tmp_path / logs.CURVE).exists()
 
 
 @pytest.mark.parametrize(
