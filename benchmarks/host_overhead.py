@@ -3,6 +3,8 @@ and what the loop's host work costs on this machine.
 
     python benchmarks/host_overhead.py RUN_DIR_OR_METRICS_FILE... [--upto N] [--out FILE.json]
     python benchmarks/host_overhead.py --host [--out FILE.json]
+    python benchmarks/host_overhead.py --train TASK [--envs 16] [--unroll 8] [--iterations 300]
+                                       [--checkpoint-every 25] [--out FILE.json]
 
 From a run's metrics.jsonl (or .gz; a run dir or the file): its first iteration (the
 compile), the mean wall time between plain rows against the jitted step with its metrics'
@@ -13,7 +15,9 @@ envs on an H200 the wall backflip spent 115.6 ms a row, 95.5 of it in the step.
 `--host` times, here, the loop's host work per row: metrics.jsonl and TensorBoard
 (`RunLog.write`, which builds the summaries on its worker) against the summaries built on
 the training thread as before, each task's `curriculum_row` with its values remembered
-per mu against computed afresh, and one curriculum.png.
+per mu against computed afresh, and one curriculum.png. `--train` trains a small run of
+the flip preset here, without evaluations, and splits its rows: run it at two commits for
+a before and after on one machine.
 """
 
 from __future__ import annotations
@@ -129,20 +133,47 @@ def host_costs(reps: int = 200) -> dict:
     return out
 
 
+def train_and_split(task: str, envs: int, unroll: int, iterations: int, checkpoint_every: int):
+    """A small run of the flip preset here, without evaluations, and its split."""
+    import dataclasses
+
+    from mjx_skills.config import PRESETS, override
+    from mjx_skills.train import train
+
+    cfg = override(PRESETS["flip"], task=task, eval_every=0, checkpoint_every=checkpoint_every)
+    cfg = dataclasses.replace(
+        cfg, ppo=dataclasses.replace(cfg.ppo, num_envs=envs, unroll_length=unroll)
+    )
+    cfg = override(cfg, total_steps=iterations * cfg.ppo.env_steps_per_iteration)
+    with tempfile.TemporaryDirectory() as tmp:
+        train(cfg, pathlib.Path(tmp) / "run", say=lambda s: None)
+        split = split_wall(logs.read_metrics(pathlib.Path(tmp) / "run"))
+    return {"task": task, "num_envs": envs, "unroll_length": unroll} | split
+
+
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("runs", nargs="*", type=pathlib.Path)
     p.add_argument("--host", action="store_true", help="time the loop's host work here")
+    p.add_argument("--train", metavar="TASK", help="train a small run here and split it")
+    p.add_argument("--envs", type=int, default=16)
+    p.add_argument("--unroll", type=int, default=8)
+    p.add_argument("--iterations", type=int, default=300)
+    p.add_argument("--checkpoint-every", type=int, default=25)
     p.add_argument("--upto", type=int, help="only the rows to this iteration (one device's part)")
     p.add_argument("--out", type=pathlib.Path)
     a = p.parse_args()
-    if not a.runs and not a.host:
-        p.error("name a run dir or metrics file, or --host")
+    if not (a.runs or a.host or a.train):
+        p.error("name a run dir or metrics file, --host or --train TASK")
     upto = a.upto or float("inf")
     result: dict = {
         str(r): split_wall([row for row in metrics_of(r) if row["iteration"] <= upto])
         for r in a.runs
     }
+    if a.train:
+        result["train"] = train_and_split(
+            a.train, a.envs, a.unroll, a.iterations, a.checkpoint_every
+        )
     if a.host:
         import os
         import platform
