@@ -29,6 +29,17 @@ def describe(row: dict) -> str:
     return "  ".join(parts)
 
 
+def expected_end(row: dict) -> tuple[int, float]:
+    """(the iteration the run will stop at, seconds until then): its last one, or an
+    earlier one where its time limit (`time_left_s`) comes first, at the row's pace."""
+    total, it = row["total_iterations"], row["iteration"]
+    s_per_it = row["env_steps"] / max(it, 1) / max(row.get("steps_per_s") or 0.0, 1e-9)
+    left = row.get("time_left_s")
+    if left is not None:
+        total = min(total, it + max(0, int(left / s_per_it)))
+    return total, (total - it) * s_per_it
+
+
 class Progress:
     """Use as a context manager; `update(row)` after each iteration."""
 
@@ -64,15 +75,14 @@ class Progress:
     def update(self, row: dict) -> None:
         if not self.enabled:
             return
-        total, it = row["total_iterations"], row["iteration"]
+        it = row["iteration"]
+        total, eta = expected_end(row)
         if self._bar is not None:
             self._bar.update(self._task, completed=it, total=total, status=describe(row))
             return
         now = time.monotonic()
         if now - self._last >= self.every_s or it == total or "eval/return" in row:
             self._last = now
-            sps = row.get("steps_per_s") or 0.0
-            eta = (total - it) * row["env_steps"] / max(it, 1) / max(sps, 1e-9)
             print(
                 f"[{it}/{total}] {row['env_steps']:,} steps  {describe(row)}  ETA {eta:.0f}s",
                 file=sys.stderr,

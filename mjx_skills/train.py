@@ -511,7 +511,10 @@ def train(
                     _save(run, run_dir, it, state, row["wall_s"], best)
                     best_so_far = score
                 if reporter:
-                    reporter(row | {"total_iterations": total})
+                    left = config.max_minutes and 60.0 * config.max_minutes - (
+                        time.perf_counter() - t_limit
+                    )
+                    reporter(row | {"total_iterations": total, "time_left_s": left or None})
                 timed = config.checkpoint_minutes and (
                     time.perf_counter() - last_save >= 60.0 * config.checkpoint_minutes
                 )
