@@ -71,9 +71,10 @@ def metrics_of(path: pathlib.Path) -> list[dict]:
     """A run dir's rows, or a metrics file's."""
     if path.is_dir():
         return logs.read_metrics(path)
-    tmp = pathlib.Path(tempfile.mkdtemp())
-    (tmp / (logs.METRICS + (".gz" if path.suffix == ".gz" else ""))).write_bytes(path.read_bytes())
-    return logs.read_metrics(tmp)
+    with tempfile.TemporaryDirectory() as tmp:  # read_metrics reads a run dir's file
+        name = logs.METRICS + (".gz" if path.suffix == ".gz" else "")
+        (pathlib.Path(tmp) / name).write_bytes(path.read_bytes())
+        return logs.read_metrics(pathlib.Path(tmp))
 
 
 def _per_call_ms(fn, reps: int) -> float:

@@ -382,7 +382,7 @@ def curriculum_values(spec) -> Callable[[float], dict[str, float]]:
     """mu -> the curriculum value in task units (`value`) and the further values the task
     declares (`also`, e.g. assist_force_N), as floats, remembered per mu. The tasks write
     these in jnp, for jit, so each call is an eager dispatch and sync per operation (the
-    wall backflip's cost 1.3 ms an iteration on a 2-core CPU, more on a GPU); mu moves only
+    wall backflip's cost 1.3-2.1 ms an iteration on a 2-core CPU, more on a GPU); mu moves only
     at an advance, so each of its values is computed once."""
 
     @functools.lru_cache(maxsize=256)
@@ -511,10 +511,12 @@ def train(
                     _save(run, run_dir, it, state, row["wall_s"], best)
                     best_so_far = score
                 if reporter:
-                    left = config.max_minutes and 60.0 * config.max_minutes - (
-                        time.perf_counter() - t_limit
+                    left = (
+                        60.0 * config.max_minutes - (time.perf_counter() - t_limit)
+                        if config.max_minutes
+                        else None
                     )
-                    reporter(row | {"total_iterations": total, "time_left_s": left or None})
+                    reporter(row | {"total_iterations": total, "time_left_s": left})
                 timed = config.checkpoint_minutes and (
                     time.perf_counter() - last_save >= 60.0 * config.checkpoint_minutes
                 )
