@@ -136,14 +136,12 @@ def host_costs(reps: int = 200) -> dict:
 
 def train_and_split(task: str, envs: int, unroll: int, iterations: int, checkpoint_every: int):
     """A small run of the flip preset here, without evaluations, and its split."""
-    import dataclasses
-
     from mjx_skills.config import PRESETS, override
     from mjx_skills.train import train
 
-    cfg = override(PRESETS["flip"], task=task, eval_every=0, checkpoint_every=checkpoint_every)
-    cfg = dataclasses.replace(
-        cfg, ppo=dataclasses.replace(cfg.ppo, num_envs=envs, unroll_length=unroll)
+    fields = {"ppo.num_envs": envs, "ppo.unroll_length": unroll}
+    cfg = override(
+        PRESETS["flip"], task=task, eval_every=0, checkpoint_every=checkpoint_every, **fields
     )
     cfg = override(cfg, total_steps=iterations * cfg.ppo.env_steps_per_iteration)
     with tempfile.TemporaryDirectory() as tmp:
