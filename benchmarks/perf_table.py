@@ -67,6 +67,11 @@ def table(result: dict) -> str:
         "|" + " --- |" * len(COLUMNS),
         *map(table_row, rows),
     ]
+    if "sources" in result:  # merged from several calls (merge_throughput.py)
+        lines += [
+            "",
+            f"Rows from {', '.join(f'`{s}`' for s in result['sources'])} (each row's `source`).",
+        ]
     if "peer_playground_physics_steps_per_s" in result:
         lines += [
             "",
