@@ -621,10 +621,33 @@ def import_mujoco() -> None:
         raise UsageError(f"cannot import mujoco: {e}{hint}") from None
 
 
+def use_compile_cache() -> str | None:
+    """Keep XLA's compiled programs between commands (JAX's persistent cache, in
+    $XDG_CACHE_HOME/mjx-skills/jax, else ~/.cache/mjx-skills/jax): a second `mjx-skills
+    train` of a config compiles its iteration in seconds where the first took most of a
+    minute on 2 CPU cores (benchmarks/results/compile_cache_cpu.json), and a resume or a
+    stage of a recipe run again reuses it. JAX_COMPILATION_CACHE_DIR, when set, decides
+    instead (empty: no cache); a default dir that cannot be written is skipped, since the
+    cache only saves time. Set before JAX is imported. Returns the dir in use, if any."""
+    if "JAX_COMPILATION_CACHE_DIR" in os.environ:
+        return os.environ["JAX_COMPILATION_CACHE_DIR"] or None
+    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+    path = os.path.join(base, "mjx-skills", "jax")
+    try:
+        os.makedirs(path, exist_ok=True)
+    except OSError:
+        return None
+    if not os.access(path, os.W_OK):
+        return None
+    os.environ["JAX_COMPILATION_CACHE_DIR"] = path
+    return path
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     try:
         args = parser.parse_args(argv)
+        use_compile_cache()
         if args.command == "render":  # mujoco picks its GL backend when first imported
             os.environ.setdefault("MUJOCO_GL", "egl")
         import_mujoco()

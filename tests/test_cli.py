@@ -482,3 +482,34 @@ def test_a_renderer_that_cannot_start_is_one_error(monkeypatch):
         render.open_renderer(model, 24, 32)
     assert unraisable == []  # the second failure was not printed
     assert sys.unraisablehook == unraisable.append  # and the hook is put back
+
+
+def test_the_compile_cache_defaults_to_the_user_cache_dir(tmp_path, monkeypatch):
+    from mjx_skills.cli import use_compile_cache
+
+    monkeypatch.delenv("JAX_COMPILATION_CACHE_DIR")
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "xdg"))
+    expected = str(tmp_path / "xdg" / "mjx-skills" / "jax")
+    assert use_compile_cache() == expected
+    assert os.environ["JAX_COMPILATION_CACHE_DIR"] == expected and os.path.isdir(expected)
+
+
+def test_the_compile_cache_keeps_an_explicit_dir_or_none(tmp_path, monkeypatch):
+    from mjx_skills.cli import use_compile_cache
+
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "xdg"))
+    monkeypatch.setenv("JAX_COMPILATION_CACHE_DIR", str(tmp_path / "mine"))
+    assert use_compile_cache() == str(tmp_path / "mine")
+    monkeypatch.setenv("JAX_COMPILATION_CACHE_DIR", "")  # off
+    assert use_compile_cache() is None and os.environ["JAX_COMPILATION_CACHE_DIR"] == ""
+    assert not (tmp_path / "xdg").exists()
+
+
+def test_an_unusable_default_cache_dir_is_skipped_not_an_error(tmp_path, monkeypatch):
+    from mjx_skills.cli import use_compile_cache
+
+    monkeypatch.delenv("JAX_COMPILATION_CACHE_DIR")
+    (tmp_path / "xdg").write_text("a file where the cache dir would go")
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "xdg"))
+    assert use_compile_cache() is None
+    assert "JAX_COMPILATION_CACHE_DIR" not in os.environ
