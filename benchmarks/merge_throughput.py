@@ -86,10 +86,9 @@ def merge(headline: dict, grids: list[tuple[str, dict]], headline_source: str) -
     devices = {headline["device"], *(data["device"] for _, data in grids)}
     if len(devices) > 1:
         fail(f"the files name different devices: {', '.join(sorted(devices))}")
-    rows = [r for source, data in grids for r in file_rows(data, source)]
-    rows += file_rows({k: v for k, v in headline.items() if k != "rows"}, headline_source)
-    sources = [source for source, _ in grids] + [headline_source]
-    return headline | {"rows": merge_rows(rows), "sources": sources}
+    files = [*grids, (headline_source, headline)]  # the headline's file last: it wins
+    rows = [r for source, data in files for r in file_rows(data, source)]
+    return headline | {"rows": merge_rows(rows), "sources": [source for source, _ in files]}
 
 
 def main() -> None:

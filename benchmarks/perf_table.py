@@ -68,10 +68,8 @@ def table(result: dict) -> str:
         *map(table_row, rows),
     ]
     if "sources" in result:  # merged from several calls (merge_throughput.py)
-        lines += [
-            "",
-            f"Rows from {', '.join(f'`{s}`' for s in result['sources'])} (each row's `source`).",
-        ]
+        files = ", ".join(f"`{name}`" for name in result["sources"])
+        lines += ["", f"Rows from {files} (each row's `source`)."]
     if "peer_playground_physics_steps_per_s" in result:
         lines += [
             "",

@@ -91,3 +91,11 @@ def test_mixed_cards_and_bad_input_get_one_line_and_exit_2(tmp_path):
         assert done.returncode == 2, args
         assert len(done.stderr.strip().splitlines()) == 1 and "Traceback" not in done.stderr
     assert not out.exists()
+
+
+def test_the_headline_files_own_rows_are_kept():
+    grid_headline = HEADLINE | {"rows": [trained("backflip", 4096, 0.5e6)]}
+    result = merge_throughput.merge(grid_headline, [("old.json", OLD_GRID)], "new.json")
+    by_key = {merge_throughput.key(r): r for r in result["rows"]}
+    assert by_key["backflip", "jax", 4096]["source"] == "new.json"
+    assert by_key["locomotion", "jax", 32768]["train_env_steps_per_s"] == 1.5e6
