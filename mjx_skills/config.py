@@ -36,8 +36,8 @@ class TrainConfig:
     checkpoint_every: int = 50  # iterations between checkpoints (and at the end)
     checkpoint_minutes: float = 0.0  # also checkpoint when this much wall time passed (0: off)
     max_minutes: float = 0.0  # stop (with a checkpoint) after this long in one command (0: off)
-    # stop (with a checkpoint) once an evaluation at mu = 1 (eval_envs episodes, the policy's
-    # mode) succeeds at least this often (0: off): a skill learned frees the GPU for the next
+    # stop (with a checkpoint) once an evaluation at mu = 1 (the policy's mode; confirmed on
+    # train.CONFIRM_EPISODES) succeeds at least this often (0: off): a skill learned frees the GPU
     until_success: float = 0.0
     keep_checkpoints: int = 3
     mu_init: float = 0.0

@@ -103,10 +103,12 @@ class Run:
         task, what it was then (`SAVED_BEFORE`: the curriculum judged the return)."""
         return {"config": _structural(TrainConfig(task=self.config.task, **SAVED_BEFORE))}
 
-    def _eval_args(self, state: ppo.TrainState) -> tuple:
+    def _eval_args(self, state: ppo.TrainState, batch: int = 0) -> tuple:
         """The evaluator's arguments for `state`: params, normaliser, the current mu and
-        mu = 1 (one batched call), and a key of the iteration."""
+        mu = 1 (one batched call), and a key of the iteration (and of `batch`, for more
+        episodes of the same state)."""
         key = jax.random.fold_in(jax.random.PRNGKey(self.config.seed + 1), state.iteration)
+        key = jax.random.fold_in(key, batch) if batch else key
         mus = jnp.stack([jnp.mean(state.curriculum.mu), jnp.float32(1.0)])
         return state.params, state.normalizer, mus, key
 
@@ -120,12 +122,26 @@ class Run:
         the calling thread, before the iteration donates the state's buffers."""
         return self.evaluate.lower(*self._eval_args(state)).compile
 
-    def eval_row(self, state: ppo.TrainState) -> dict:
-        m = jax.device_get(self.evaluate(*self._eval_args(state)))
+    def eval_row(self, state: ppo.TrainState, batch: int = 0) -> dict:
+        m = jax.device_get(self.evaluate(*self._eval_args(state, batch)))
         return {
             f"{prefix}/{k}": float(v[i])
             for i, prefix in enumerate(("eval", "eval_mu1"))
             for k, v in m.items()
+        }
+
+    def confirmed_success(self, state: ppo.TrainState, first: dict) -> dict:
+        """Success at mu = 1 pooled over the evaluation `first` and more batches of other
+        starts, to CONFIRM_EPISODES (at most CONFIRM_BATCHES batches in all): the rate that
+        until_success stops on. One batch is noisy near the bar: a stop at 0.8 on 128
+        episodes (80.5 %) had 75.1 % over 1000 (skills.json, wall_backflip first_part)."""
+        n = self.config.eval_envs
+        batches = min(CONFIRM_BATCHES, max(1, math.ceil(CONFIRM_EPISODES / n)))
+        rates = [first["eval_mu1/success_rate"]]
+        rates += [self.eval_row(state, b)["eval_mu1/success_rate"] for b in range(1, batches)]
+        return {
+            "eval_mu1/confirmed_success_rate": sum(rates) / len(rates),
+            "eval_mu1/confirmed_episodes": n * len(rates),
         }
 
 
@@ -345,6 +361,9 @@ def _start(
 # (host_overhead_cpu.json), and at 128 envs (~0.1 s an iteration on a GPU) with a
 # checkpoint every 50 iterations that was 5-15 % of a run's wall time
 CURVE_EVERY_S = 60.0
+# until_success's stop is judged on this many episodes at mu = 1, in at most so many batches
+CONFIRM_EPISODES = 512
+CONFIRM_BATCHES = 8
 
 
 def _save(
@@ -505,6 +524,9 @@ def train(
                     row |= run.eval_row(state)
                     score = target_score(row, r_bar, judged)
                 learned = learned_enough(row, config.until_success)
+                if learned:  # one batch passed the bar: judge the stop on more episodes
+                    row |= run.confirmed_success(state, row)
+                    learned = row["eval_mu1/confirmed_success_rate"] >= config.until_success
                 log.write(row)
                 if score is not None and (best_so_far is None or score > best_so_far):
                     best = {"score": list(score), "mu": row["mu"]}
@@ -535,9 +557,11 @@ def train(
                     )
                     break
                 if learned:
-                    rate = row["eval_mu1/success_rate"]
+                    rate = row["eval_mu1/confirmed_success_rate"]
+                    n = row["eval_mu1/confirmed_episodes"]
+                    until = config.until_success
                     say(
-                        f"learned: {rate:.0%} success at mu = 1 (until {config.until_success:g})"
+                        f"learned: {rate:.0%} success at mu = 1 over {n} episodes (until {until:g})"
                         f": saved checkpoint at iteration {it} in {run_dir}"
                     )
                     break

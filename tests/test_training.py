@@ -761,8 +761,9 @@ def test_until_success_stops_at_the_first_evaluation_that_reaches_it(cfg, tmp_pa
     real = Run.eval_row
     rates = {2: 0.25, 3: 0.75}
 
-    def eval_row(self, state):
-        return real(self, state) | {"eval_mu1/success_rate": rates.get(int(state.iteration), 0.0)}
+    def eval_row(self, state, batch=0):
+        rate = rates.get(int(state.iteration), 0.0)
+        return real(self, state, batch) | {"eval_mu1/success_rate": rate}
 
     monkeypatch.setattr(Run, "eval_row", eval_row)
     said: list[str] = []
@@ -770,10 +771,33 @@ def test_until_success_stops_at_the_first_evaluation_that_reaches_it(cfg, tmp_pa
     row = train(config, tmp_path, say=said.append)
     assert row["iteration"] == 3 and checkpoint.steps(tmp_path) == [3]
     assert [r["iteration"] for r in logs.read_metrics(tmp_path)] == [1, 2, 3]
-    assert said[-1].startswith("learned: 75% success at mu = 1 (until 0.5): saved checkpoint at")
+    assert said[-1].startswith("learned: 75% success at mu = 1 over 32 episodes (until 0.5)")
     # a stopping rule, not the run's shape: a resume may change it (here: off) and go on
     row = train(override(config, until_success=0.0), tmp_path, resume=True, say=quiet)
     assert row["iteration"] == ITERATIONS
+
+
+def test_until_success_stops_only_when_more_episodes_confirm_the_rate(cfg, tmp_path, monkeypatch):
+    """A batch that passes the bar by luck does not stop the run: at iteration 2 the first
+    batch succeeds 75 % but the seven more (of 4 episodes each, CONFIRM_BATCHES) 25 %, pooled
+    31 %; at 3 every batch 75 %. At until_success 0.5 the run goes on past 2, stops at 3."""
+    real = Run.eval_row
+    batches: dict[int, list[int]] = {}
+
+    def eval_row(self, state, batch=0):
+        it = int(state.iteration)
+        batches.setdefault(it, []).append(batch)
+        rate = 0.75 if it == 3 or (it == 2 and batch == 0) else 0.25
+        return real(self, state, batch) | {"eval_mu1/success_rate": rate}
+
+    monkeypatch.setattr(Run, "eval_row", eval_row)
+    config = override(cfg, eval_every=1, checkpoint_every=10, until_success=0.5)
+    row = train(config, tmp_path, say=quiet)
+    assert row["iteration"] == 3 and row["eval_mu1/confirmed_success_rate"] == 0.75
+    assert batches == {1: [0], 2: list(range(8)), 3: list(range(8))}
+    second = logs.read_metrics(tmp_path)[1]
+    assert second["eval_mu1/confirmed_success_rate"] == pytest.approx(0.3125)
+    assert second["eval_mu1/confirmed_episodes"] == 8 * cfg.eval_envs == 32
 
 
 def test_eval_command_writes_eval_json(run_a, capsys):
