@@ -251,7 +251,18 @@ def train_in_stages(
                 break
         current = dataclasses.replace(current, max_minutes=left)
         until = stage.from_mu if stage else None
-        row = train(current, run_dir, resume, devices, reporter, say, until_mu=until, saved=resume)
+        then = stage.apply if stage else None  # the fork's config: compiled while this trains
+        row = train(
+            current,
+            run_dir,
+            resume,
+            devices,
+            reporter,
+            say,
+            until_mu=until,
+            saved=resume,
+            then=then,
+        )
         resume = True
         if stage is None or not row.get("reached_until_mu"):
             break  # the last stage ran to the end; or a signal, time or steps stopped it

@@ -122,6 +122,14 @@ class Run:
         the calling thread, before the iteration donates the state's buffers."""
         return self.evaluate.lower(*self._eval_args(state)).compile
 
+    def iteration_warmup(self, state: ppo.TrainState) -> Callable[[], object]:
+        """A call that compiles this run's iteration for states shaped as `state`, lowered
+        here on the calling thread (as evaluator_warmup): a staged run compiles the next
+        stage's this way on the worker while the current stage trains, so the fork into it
+        finds the executable in JAX's cache instead of compiling (36-45 s a fork on an H100
+        for the wall backflip, three times a run: host_overhead_wall_backflip_h100.json)."""
+        return self.iteration.lower(state).compile
+
     def eval_row(self, state: ppo.TrainState, batch: int = 0) -> dict:
         m = jax.device_get(self.evaluate(*self._eval_args(state, batch)))
         return {
@@ -455,6 +463,7 @@ def train(
     until_mu: float | None = None,
     saved: bool = False,
     time_after_compile: bool = False,
+    then: Callable[[TrainConfig], TrainConfig] | None = None,
 ) -> dict:
     """Train (or continue) a run in `run_dir`. Returns the last metrics row.
 
@@ -471,7 +480,10 @@ def train(
     config.until_success ends it, with a checkpoint, after an evaluation that succeeds that
     often at mu = 1. `time_after_compile` starts config.max_minutes' clock after this
     call's first iteration (its compile): a sweep's cells then get the same training time
-    whichever of them paid for a cold compile cache.
+    whichever of them paid for a cold compile cache. `then` maps this run's config to the
+    one it is forked into at `until_mu` (a stage's changes): that run is built here and,
+    after this call's first iteration, its iteration compiled on the worker while this one
+    trains (Run.iteration_warmup). A stop before that compile ends waits for it.
     """
     run_dir = pathlib.Path(run_dir)
     run = Run.build(config, devices, task_defaults=not saved)
@@ -490,6 +502,9 @@ def train(
     try:
         with stop_on_signals() as flag, ThreadPoolExecutor(1) as worker:
             warming = worker.submit(run.evaluator_warmup(state))
+            following = Run.build(then(config), devices, task_defaults=False) if then else None
+            if following is not None and following.iteration is run.iteration:
+                following = None  # the change is data the compiled iteration reads
             while it < total:
                 t0 = time.perf_counter()
                 state, metrics = run.iteration(state)
@@ -509,6 +524,8 @@ def train(
                     row["compile_s"] = dt
                     if time_after_compile:
                         t_limit = time.perf_counter()
+                    if following is not None:  # after this call's own compile, not beside it
+                        worker.submit(following.iteration_warmup(state))
                 # read the flag once: a signal arriving later in this iteration is handled
                 # at the next boundary, so "saved at N" is never said without the save
                 stop = flag["stop"]

@@ -474,6 +474,32 @@ def test_a_staged_run_changes_its_settings_once_mu_reaches_each_stage(cfg, tmp_p
     assert load_run_config(run_dir).curriculum_threshold == 50.0
 
 
+def test_a_staged_run_compiles_the_next_stages_iteration_while_it_trains(
+    cfg, tmp_path, monkeypatch
+):
+    """train's `then`: at a stage's start the run the fork will build is built, and its
+    iteration handed to the worker to compile; it is the very one the forked run calls (the
+    fork's config as predicted). A change the compiled iteration reads as data (the
+    threshold) compiles nothing more. One iteration each, so no second program compiles."""
+    warmed = []
+
+    def spy(self, state):
+        warmed.append(self.iteration)
+        return lambda: None
+
+    monkeypatch.setattr(Run, "iteration_warmup", spy)
+    config = override(cfg, mu_init=0.5, total_steps=cfg.ppo.env_steps_per_iteration)
+    data = stages.parse_stages([{"from_mu": 0.5, "curriculum_threshold": 50.0}])
+    stages.train_in_stages(config, tmp_path / "data", data, say=quiet)
+    assert warmed == []
+    program = stages.parse_stages([{"from_mu": 0.5, "settings": {"ppo.max_action_std": 0.5}}])
+    applied = stages.train_in_stages(config, tmp_path / "program", program, say=quiet)
+    assert [a["iteration"] for a in applied] == [1]
+    forked = Run.build(load_run_config(tmp_path / "program"), task_defaults=False)
+    assert forked.config.ppo.max_action_std == 0.5
+    assert len(warmed) == 1 and warmed[0] is forked.iteration
+
+
 @pytest.mark.parametrize(
     "items, problem",
     [
