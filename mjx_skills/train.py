@@ -138,14 +138,15 @@ class Run:
             for k, v in m.items()
         }
 
-    def confirmed_success(self, state: ppo.TrainState, first: dict) -> dict:
-        """Success at mu = 1 pooled over the evaluation `first` and more batches of other
-        starts, to CONFIRM_EPISODES (at most CONFIRM_BATCHES batches in all): the rate that
-        until_success stops on. One batch is noisy near the bar: a stop at 0.8 on 128
-        episodes (80.5 %) had 75.1 % over 1000 (skills.json, wall_backflip first_part)."""
+    def confirmed_success(self, state: ppo.TrainState, first_rate: float) -> dict:
+        """Success at mu = 1 pooled over the evaluation that gave `first_rate` and more
+        batches of other starts, to CONFIRM_EPISODES (at most CONFIRM_BATCHES batches in
+        all): the rate that until_success stops on. One batch is noisy near the bar: a stop
+        at 0.8 on 128 episodes (80.5 %) had 75.1 % over 1000 (skills.json, wall_backflip
+        first_part)."""
         n = self.config.eval_envs
-        batches = min(CONFIRM_BATCHES, max(1, math.ceil(CONFIRM_EPISODES / n)))
-        rates = [first["eval_mu1/success_rate"]]
+        batches = min(CONFIRM_BATCHES, math.ceil(CONFIRM_EPISODES / n))
+        rates = [first_rate]
         rates += [self.eval_row(state, b)["eval_mu1/success_rate"] for b in range(1, batches)]
         return {
             "eval_mu1/confirmed_success_rate": sum(rates) / len(rates),
@@ -542,7 +543,7 @@ def train(
                     score = target_score(row, r_bar, judged)
                 learned = learned_enough(row, config.until_success)
                 if learned:  # one batch passed the bar: judge the stop on more episodes
-                    row |= run.confirmed_success(state, row)
+                    row |= run.confirmed_success(state, row["eval_mu1/success_rate"])
                     learned = row["eval_mu1/confirmed_success_rate"] >= config.until_success
                 log.write(row)
                 if score is not None and (best_so_far is None or score > best_so_far):
