@@ -5,6 +5,7 @@ to reach 25 / 50 / 100 % of the curriculum.
     python benchmarks/fig7.py                                 # running_jump, 2 seeds
     python benchmarks/fig7.py --steps 100000000 --max-minutes 3 --seeds 2
     python benchmarks/fig7.py --obs full --steps 250000000 --archive DIR_FO   # a part
+    python benchmarks/fig7.py --obs full --net small --seeds 1 --first-seed 1   # one cell
     python benchmarks/fig7.py --report DIR_FO DIR_RO          # the parts as one study
 
 Every run gets the same env-step budget (the paper's x axis); `--max-minutes` also caps
@@ -174,7 +175,7 @@ def train_part(a: argparse.Namespace) -> None:
         **{"ppo.num_envs": a.num_envs},
     )
     base = with_default_impl(base, len(jax.local_devices()))
-    grid = cells(a.obs.split(","), a.net.split(","), a.seeds)
+    grid = cells(a.obs.split(","), a.net.split(","), a.seeds, a.first_seed)
     t0 = time.perf_counter()
     run_sweep(base, a.sweep_dir, grid, say=lambda line: print(line, flush=True))
     part = {
@@ -199,6 +200,9 @@ def main() -> None:
     p.add_argument("--obs", default="full,reduced", help="the grid's observation variants")
     p.add_argument("--net", default="small,large", help="the grid's networks")
     p.add_argument("--seeds", type=int, default=2)
+    p.add_argument(
+        "--first-seed", type=int, default=0, help="seeds run: first-seed .. first-seed + seeds - 1"
+    )
     p.add_argument("--steps", type=int, default=150_000_000, help="env steps per run")
     p.add_argument(
         "--max-minutes", type=float, default=0.0, help="training time cap per run (0: none)"

@@ -31,12 +31,18 @@ class Cell:
         return f"{tag}-seed{self.seed}"
 
 
-def cells(obs: list[str], networks: list[str], seeds: int) -> list[Cell]:
+def cells(obs: list[str], networks: list[str], seeds: int, first_seed: int = 0) -> list[Cell]:
+    """The grid's cells, seeds first_seed .. first_seed + seeds - 1 of each variant: a
+    study split over several machines or jobs gives each its own seeds."""
     if seeds < 1:
         raise ValueError(f"seeds must be >= 1, got {seeds}")
+    if first_seed < 0:
+        raise ValueError(f"first_seed must be >= 0, got {first_seed}")
     if not obs or not networks:
         raise ValueError("a sweep needs at least one --obs and one --net value")
-    grid = itertools.product(dict.fromkeys(obs), dict.fromkeys(networks), range(seeds))
+    grid = itertools.product(
+        dict.fromkeys(obs), dict.fromkeys(networks), range(first_seed, first_seed + seeds)
+    )
     return [Cell(o, n, s) for o, n, s in grid]
 
 
