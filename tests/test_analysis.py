@@ -261,6 +261,19 @@ def test_sweep_again_skips_finished_runs(trained):
         assert (trained.sweep / r / METRICS).read_text() == text
 
 
+def test_cells_from_a_first_seed():
+    """A study split over jobs: each job's cells carry its own seeds, so their run dirs
+    never collide when the parts are reported together."""
+    grid = cells(["full", "reduced"], ["small"], 1, first_seed=1)
+    assert [(c.obs, c.seed, c.run_dir()) for c in grid] == [
+        ("full", 1, "fo-sn-seed1"),
+        ("reduced", 1, "ro-sn-seed1"),
+    ]
+    assert [c.seed for c in cells(["full"], ["large"], 2, first_seed=3)] == [3, 4]
+    with pytest.raises(ValueError, match="first_seed must be >= 0"):
+        cells(["full"], ["small"], 1, first_seed=-1)
+
+
 # ---------------------------------------------------------------- render
 
 
