@@ -124,6 +124,19 @@ def read_parts(sweeps: list[pathlib.Path]) -> tuple[str, int, list[dict]]:
     return tasks.pop(), budgets.pop(), parts
 
 
+def wall_minutes(parts: list[dict]) -> float | None:
+    """The minutes some part was training: the union of their [started, ended] spans, as
+    parts run side by side on one card overlap (None where a part has no span)."""
+    spans = sorted((p["started"], p["ended"]) for p in parts if "started" in p)
+    if len(spans) < len(parts):
+        return None
+    total, end = 0.0, float("-inf")
+    for a, b in spans:
+        total += max(0.0, b - max(a, end))
+        end = max(end, b)
+    return round(total / 60.0, 2)
+
+
 def report(sweeps: list[pathlib.Path], out_dir: pathlib.Path) -> pathlib.Path:
     """fig7_<task>.json and .png of the sweep dirs (the parts of one study)."""
     task, steps, parts = read_parts(sweeps)
@@ -150,6 +163,7 @@ def report(sweeps: list[pathlib.Path], out_dir: pathlib.Path) -> pathlib.Path:
         "max_minutes_per_run": shared("max_minutes"),
         "seeds": sorted({json.loads((d / CONFIG).read_text())["seed"] for d in dirs}),
         "minutes_total": round(sum(p["minutes"] for p in parts), 2),
+        "minutes_wall": wall_minutes(parts),
         "variants": table,
         "figure": figure.name,
         "parts": parts,
@@ -176,7 +190,7 @@ def train_part(a: argparse.Namespace) -> None:
     )
     base = with_default_impl(base, len(jax.local_devices()))
     grid = cells(a.obs.split(","), a.net.split(","), a.seeds, a.first_seed)
-    t0 = time.perf_counter()
+    t0, started = time.perf_counter(), time.time()
     run_sweep(base, a.sweep_dir, grid, say=lambda line: print(line, flush=True))
     part = {
         "obs": a.obs,
@@ -187,6 +201,8 @@ def train_part(a: argparse.Namespace) -> None:
         "max_minutes": a.max_minutes,
         "eval_every": a.eval_every,
         "minutes": round((time.perf_counter() - t0) / 60.0, 2),
+        "started": round(started, 1),  # Unix seconds: parts that ran side by side overlap
+        "ended": round(time.time(), 1),
         "command": shlex.join(["python", "benchmarks/fig7.py", *sys.argv[1:]]),
         "commit": code_revision(),
         "date": datetime.date.today().isoformat(),

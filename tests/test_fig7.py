@@ -118,3 +118,15 @@ def test_parts_with_different_budgets_are_not_one_study(tmp_path, capsys):
         "fig7.py: the parts differ in task ['running_jump'] or budget [4000, 8000]\n"
     )
     assert not (tmp_path / "out").exists()
+
+
+def test_wall_minutes_count_parts_side_by_side_once():
+    """Parts that trained at the same time on one card overlap: the study's wall time is
+    the union of their spans, not the sum of their minutes."""
+    side_by_side = [
+        {"started": 0.0, "ended": 600.0},
+        {"started": 60.0, "ended": 660.0},
+        {"started": 1200.0, "ended": 1260.0},  # a later part, after a gap
+    ]
+    assert fig7.wall_minutes(side_by_side) == 12.0
+    assert fig7.wall_minutes([{"minutes": 3.0}]) is None  # a part from before the spans
