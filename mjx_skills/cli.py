@@ -6,6 +6,7 @@
     mjx-skills eval RUN_DIR [--mu 1.0] [--episodes 1000] [--best] [--stochastic]
     mjx-skills tasks [--json]
     mjx-skills sweep TASK --obs full,reduced --net small,large [--seeds N] [--steps N]
+                     [--first-seed K]
     mjx-skills plot RUN_OR_SWEEP_DIR... --out FILE.png [--x env_steps|wall_s]
                     [--y curriculum|return|success|METRIC] [--log-y]
     mjx-skills render RUN_DIR --out FILE.mp4|.gif [--mu 1.0] [--episodes N] [--sheet FILE.png]
@@ -253,6 +254,13 @@ def build_parser() -> argparse.ArgumentParser:
     w.add_argument("--obs", type=_choices_list(("full", "reduced")), default=["full", "reduced"])
     w.add_argument("--net", type=_names_list, default=["small", "large"])
     w.add_argument("--seeds", type=_count(1000), default=1)
+    w.add_argument(
+        "--first-seed",
+        type=_nonneg_int,
+        default=0,
+        dest="first_seed",
+        help="seeds first-seed .. first-seed + seeds - 1 (a study split over machines)",
+    )
     w.add_argument("--steps", type=_positive_int, help="total env steps of each run")
     w.add_argument("--num-envs", type=_positive_int, dest="num_envs")
     w.add_argument("--preset", choices=PRESET_NAMES)
@@ -525,11 +533,10 @@ def cmd_sweep(args) -> int:
             **{"ppo.num_envs": args.num_envs},
         )
         base = with_default_impl(base, len(jax.local_devices()))
-        grid = cells(args.obs, args.net, args.seeds)
+        grid = cells(args.obs, args.net, args.seeds, args.first_seed)
         for c in grid:
-            override(base, **{"env.obs": c.obs, "ppo.network": c.network}).validate(
-                len(jax.local_devices())
-            )
+            cell = {"env.obs": c.obs, "ppo.network": c.network, "seed": c.seed}
+            override(base, **cell).validate(len(jax.local_devices()))
     except ValueError as e:
         raise UsageError(str(e)) from None
     sweep_dir = args.sweep_dir or pathlib.Path("runs") / (

@@ -699,6 +699,7 @@ SWEEP = Grammar(
     },
     optional={
         "--seeds": _pick(["1", "2", "3"], ["0", "1001", HUGE] + BAD_INT),
+        "--first-seed": _pick(["0", "1", "5"], ["2147483647", HUGE] + BAD_INT),
         "--num-envs": _pick(["16", "24", HUGE], ["0", "3"] + BAD_INT),
     },
     flags=_mostly(["--quiet"], [[], ["--bogus"]]),
@@ -861,6 +862,7 @@ HUGE_CASES = {
     "train --epochs": ["train", "locomotion", "--epochs", HUGE],
     "train --net": ["train", "locomotion", "--net", HUGE],
     "sweep --seeds": ["sweep", "locomotion", "--obs", "full", "--net", "small", "--seeds", HUGE],
+    "sweep --first-seed": ["sweep", "locomotion", "--obs", "full", "--first-seed", HUGE],
     "render --episodes": ["render", "@RUN", "--out", "v.gif", "--episodes", HUGE],
 }
 
