@@ -38,8 +38,16 @@ from skills import code_revision  # benchmarks/ is this script's sys.path[0]
 
 from mjx_skills.config import PRESETS, override, with_default_impl
 from mjx_skills.logs import CONFIG, METRICS, read_metrics
-from mjx_skills.plots import SWEEP_INDEX, mean_over_reached, plot, run_dirs, steps_to_table
+from mjx_skills.plots import (
+    FRACTIONS,
+    SWEEP_INDEX,
+    mean_over_reached,
+    plot,
+    run_dirs,
+    steps_to_table,
+)
 from mjx_skills.sweep import cells, run_sweep
+from mjx_skills.tasks import get_task
 
 RESULTS = pathlib.Path(__file__).parent / "results"
 PART = "part.json"  # what trained a sweep dir: device, impl, minutes, command, commit
@@ -62,6 +70,13 @@ KEPT = (
 )
 
 
+def steps_to_value(rows: list[dict], value: float) -> int | None:
+    """The env steps of the first metrics row whose curriculum value is at least `value`
+    (None: never)."""
+    hits = (r["env_steps"] for r in rows if r.get("curriculum_value", -1e9) >= value - 1e-6)
+    return next(hits, None)
+
+
 def add_first_stage(table: dict, dirs: list[pathlib.Path], task: str) -> None:
     """The running jump's first stage (no obstacle) ends when the obstacle's top reaches
     the floor: its height, the metrics' curriculum value, turns >= 0. The paper reads from
@@ -72,11 +87,30 @@ def add_first_stage(table: dict, dirs: list[pathlib.Path], task: str) -> None:
     runs = {f"{d.parent.name}/{d.name}": d for d in dirs}
     for group in table.values():
         for key, run in group["runs"].items():
-            rows = read_metrics(runs[key])
-            at_floor = (r["env_steps"] for r in rows if r.get("curriculum_value", -1.0) >= -1e-6)
-            run["steps_to_obstacle"] = next(at_floor, None)
+            run["steps_to_obstacle"] = steps_to_value(read_metrics(runs[key]), 0.0)
         steps = [run["steps_to_obstacle"] for run in group["runs"].values()]
         group["mean_steps_to_obstacle"], group["reached_obstacle"] = mean_over_reached(steps)
+
+
+def add_target_fractions(table: dict, dirs: list[pathlib.Path]) -> None:
+    """The env steps each run took to raise the curriculum's value to 25 / 50 / 100 % of
+    its target (the value at mu = 1: the running jump's 0.40 m), `steps_to_target`, and
+    each variant's mean over the runs that got there. steps_to counts fractions of mu
+    instead; the two differ where the value starts away from 0 (the obstacle, at -0.05 m,
+    is 0.0625 m high at mu 0.25, and 25 % of 0.40 m comes at mu 0.33)."""
+    runs = {f"{d.parent.name}/{d.name}": d for d in dirs}
+    for group in table.values():
+        for key, run in group["runs"].items():
+            config = json.loads((runs[key] / CONFIG).read_text())
+            spec = get_task(config["task"], dict(config.get("task_options", ()))).curriculum
+            target = float(spec.value(1.0))
+            rows = read_metrics(runs[key])
+            run["target"] = {"value": round(target, 6), "unit": spec.unit}
+            run["steps_to_target"] = {f"{f:g}": steps_to_value(rows, f * target) for f in FRACTIONS}
+        group["mean_steps_to_target"], group["reached_target"] = {}, {}
+        for k in (f"{f:g}" for f in FRACTIONS):
+            steps = [run["steps_to_target"][k] for run in group["runs"].values()]
+            group["mean_steps_to_target"][k], group["reached_target"][k] = mean_over_reached(steps)
 
 
 def _round(v):
@@ -146,6 +180,7 @@ def report(sweeps: list[pathlib.Path], out_dir: pathlib.Path) -> pathlib.Path:
     dirs = run_dirs(sweeps)
     table = steps_to_table(dirs)
     add_first_stage(table, dirs, task)
+    add_target_fractions(table, dirs)
     for group in table.values():
         for run in group["runs"].values():
             run["capped"] = run["env_steps"] < steps
@@ -171,7 +206,12 @@ def report(sweeps: list[pathlib.Path], out_dir: pathlib.Path) -> pathlib.Path:
     out = out_dir / f"fig7_{task}.json"
     out.write_text(json.dumps(result, indent=2) + "\n")
     for name, group in table.items():
-        print(name, group["mean_steps_to"], group["reached"], group.get("mean_steps_to_obstacle"))
+        print(
+            name,
+            group["mean_steps_to_target"],
+            group["reached_target"],
+            group.get("mean_steps_to_obstacle"),
+        )
     print(f"wrote {out} and {figure}")
     return out
 

@@ -130,3 +130,27 @@ def test_wall_minutes_count_parts_side_by_side_once():
     ]
     assert fig7.wall_minutes(side_by_side) == 12.0
     assert fig7.wall_minutes([{"minutes": 3.0}]) is None  # a part from before the spans
+
+
+def test_steps_to_fractions_of_the_target_height(tmp_path):
+    """25 % of a 0.40 m hurdle is 0.10 m, which the obstacle (from -0.05 m) reaches at
+    mu 1/3, not at mu 0.25 as steps_to's fractions of mu count."""
+    a = fake_run(tmp_path / "sw" / "fo-sn-seed0", [0.0, 0.25, 0.34, 0.7, 1.0])
+    b = fake_run(tmp_path / "sw" / "fo-sn-seed1", [0.0, 0.3, 0.5], seed=1)
+    c = fake_run(tmp_path / "sw" / "ro-sn-seed0", [0.0, 0.5], obstacle_height=0.2)
+    table = {
+        "fo-sn": {"runs": {"sw/fo-sn-seed0": {}, "sw/fo-sn-seed1": {}}},
+        "ro-sn": {"runs": {"sw/ro-sn-seed0": {}}},
+    }
+    fig7.add_target_fractions(table, [a, b, c])
+    fo, ro = table["fo-sn"], table["ro-sn"]
+    assert fo["runs"]["sw/fo-sn-seed0"]["target"] == {"value": 0.4, "unit": "m"}
+    # 0.10 m at mu 0.34 (row 2), 0.20 m at mu 0.556 (row 3: 0.7), 0.40 m at mu 1 (row 4)
+    assert fo["runs"]["sw/fo-sn-seed0"]["steps_to_target"] == {"0.25": 2000, "0.5": 3000, "1": 4000}
+    # mu 0.5 is 0.175 m: past 25 % of 0.40 m, short of 50 %
+    assert fo["runs"]["sw/fo-sn-seed1"]["steps_to_target"] == {"0.25": 2000, "0.5": None, "1": None}
+    assert fo["mean_steps_to_target"] == {"0.25": 2000, "0.5": 3000, "1": 4000}
+    assert fo["reached_target"] == {"0.25": "2/2", "0.5": "1/2", "1": "1/2"}
+    # a 0.20 m hurdle: mu 0.5 makes 0.075 m, 25 % of 0.20 m is 0.05 m
+    assert ro["runs"]["sw/ro-sn-seed0"]["target"]["value"] == 0.2
+    assert ro["runs"]["sw/ro-sn-seed0"]["steps_to_target"] == {"0.25": 1000, "0.5": None, "1": None}
