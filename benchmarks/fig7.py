@@ -7,6 +7,7 @@ to reach 25 / 50 / 100 % of the curriculum.
     python benchmarks/fig7.py --obs full --steps 250000000 --archive DIR_FO   # a part
     python benchmarks/fig7.py --obs full --net small --seeds 1 --first-seed 1   # one cell
     python benchmarks/fig7.py --report DIR_FO DIR_RO          # the parts as one study
+    python benchmarks/fig7.py --report DIR... --budget 120000000   # cut at a common budget
 
 Every run gets the same env-step budget (the paper's x axis); `--max-minutes` also caps
 each run's training time after its first iteration (the large network is slower per
@@ -19,7 +20,9 @@ A study longer than one sitting on the GPU runs as parts (`--obs`, `--net`: a pa
 grid, into its own sweep dir, with its `part.json`); `--archive DIR` keeps a part small
 enough to commit (each run's config and its metrics gzipped, rounded to 5 significant
 digits, only the columns the figure, the table and the notebooks read), and `--report`
-builds the study from parts with equal budgets, without training.
+builds the study from parts with equal budgets, without training; with `--budget N`, from
+the first N env steps of parts trained at least that long (parts whose runs met
+--max-minutes at different steps, joined at the smallest).
 """
 
 from __future__ import annotations
@@ -32,6 +35,7 @@ import pathlib
 import shlex
 import shutil
 import sys
+import tempfile
 import time
 
 from skills import code_revision  # benchmarks/ is this script's sys.path[0]
@@ -117,10 +121,20 @@ def _round(v):
     return float(f"{v:.5g}") if isinstance(v, float) else v
 
 
-def archive(sweep_dir: pathlib.Path, dest: pathlib.Path) -> None:
+def up_to(rows: list[dict], budget: int | None) -> list[dict]:
+    """The rows of a run trained with a budget of `budget` env steps: those before it and
+    the first at or past it (all where None). Nothing in training reads the budget until
+    it stops, so these are the rows a run given that budget would have logged."""
+    if budget is None:
+        return rows
+    past = next((i for i, r in enumerate(rows) if r["env_steps"] >= budget), len(rows) - 1)
+    return rows[: past + 1]
+
+
+def archive(sweep_dir: pathlib.Path, dest: pathlib.Path, budget: int | None = None) -> None:
     """A copy of `sweep_dir` to commit: its index and part.json, each run's config and
     its metrics.jsonl.gz (the KEPT columns, reward terms and evaluations, 5 significant
-    digits)."""
+    digits; with `budget`, its rows up to that many env steps, `up_to`)."""
     dest.mkdir(parents=True, exist_ok=True)
     for name in (SWEEP_INDEX, PART):
         shutil.copy2(sweep_dir / name, dest / name)
@@ -130,7 +144,7 @@ def archive(sweep_dir: pathlib.Path, dest: pathlib.Path) -> None:
         shutil.copy2(run / CONFIG, out / CONFIG)
         rows = [
             {k: _round(v) for k, v in r.items() if k in KEPT or k.startswith(KEPT_PREFIXES)}
-            for r in read_metrics(run)
+            for r in up_to(read_metrics(run), budget)
         ]
         text = "".join(json.dumps(r) + "\n" for r in rows)
         (out / (METRICS + ".gz")).write_bytes(gzip.compress(text.encode(), mtime=0))
@@ -142,9 +156,14 @@ def _refuse(message: str) -> None:
     sys.exit(2)
 
 
-def read_parts(sweeps: list[pathlib.Path]) -> tuple[str, int, list[dict]]:
+def read_parts(
+    sweeps: list[pathlib.Path], budget: int | None = None
+) -> tuple[str, int, list[dict]]:
     """The task, the env-step budget per run and the part.json of each sweep dir; a study
-    only compares runs of one task with one budget, so parts that differ are refused."""
+    only compares runs of one task with one budget, so parts that differ are refused, and
+    with `budget`, parts trained for fewer steps than it."""
+    if len({s.name for s in sweeps}) < len(sweeps):  # their runs are told apart by it
+        _refuse(f"two parts share a folder name: {sorted(s.name for s in sweeps)}")
     indexes, parts = [], []
     for s in sweeps:
         if not (s / SWEEP_INDEX).is_file() or not (s / PART).is_file():
@@ -153,9 +172,11 @@ def read_parts(sweeps: list[pathlib.Path]) -> tuple[str, int, list[dict]]:
         parts.append(json.loads((s / PART).read_text()) | {"sweep": s.name})
     tasks = {i["task"] for i in indexes}
     budgets = {i["total_steps"] for i in indexes}
-    if len(tasks) > 1 or len(budgets) > 1:
+    if len(tasks) > 1 or (budget is None and len(budgets) > 1):
         _refuse(f"the parts differ in task {sorted(tasks)} or budget {sorted(budgets)}")
-    return tasks.pop(), budgets.pop(), parts
+    if budget is not None and min(budgets) < budget:
+        _refuse(f"--budget {budget} is over a part's budget ({min(budgets)} env steps)")
+    return tasks.pop(), budget or budgets.pop(), parts
 
 
 def wall_minutes(parts: list[dict]) -> float | None:
@@ -171,9 +192,15 @@ def wall_minutes(parts: list[dict]) -> float | None:
     return round(total / 60.0, 2)
 
 
-def report(sweeps: list[pathlib.Path], out_dir: pathlib.Path) -> pathlib.Path:
-    """fig7_<task>.json and .png of the sweep dirs (the parts of one study)."""
-    task, steps, parts = read_parts(sweeps)
+def report(
+    sweeps: list[pathlib.Path], out_dir: pathlib.Path, budget: int | None = None
+) -> pathlib.Path:
+    """fig7_<task>.json and .png of the sweep dirs (the parts of one study); with
+    `budget`, of their runs' first `budget` env steps, so parts trained with budgets of
+    at least that much are one study."""
+    task, steps, parts = read_parts(sweeps, budget)
+    if budget is not None:
+        return _report_up_to(sweeps, out_dir, budget)
     out_dir.mkdir(parents=True, exist_ok=True)
     figure = out_dir / f"fig7_{task}.png"
     plot(sweeps, figure)
@@ -214,6 +241,20 @@ def report(sweeps: list[pathlib.Path], out_dir: pathlib.Path) -> pathlib.Path:
         )
     print(f"wrote {out} and {figure}")
     return out
+
+
+def _report_up_to(sweeps: list[pathlib.Path], out_dir: pathlib.Path, budget: int) -> pathlib.Path:
+    """report() of copies of the parts cut at `budget` env steps (archive(), up_to), the
+    copies' indexes saying that budget."""
+    with tempfile.TemporaryDirectory() as tmp:
+        cut = []
+        for s in sweeps:
+            archive(s, pathlib.Path(tmp) / s.name, budget)
+            index_file = pathlib.Path(tmp) / s.name / SWEEP_INDEX
+            index = json.loads(index_file.read_text()) | {"total_steps": budget}
+            index_file.write_text(json.dumps(index, indent=2) + "\n")
+            cut.append(pathlib.Path(tmp) / s.name)
+        return report(cut, out_dir)
 
 
 def train_part(a: argparse.Namespace) -> None:
@@ -275,13 +316,20 @@ def main() -> None:
     p.add_argument(
         "--report", type=pathlib.Path, nargs="+", help="sweep dirs to report on, no training"
     )
+    p.add_argument(
+        "--budget",
+        type=int,
+        help="with --report: the runs' first N env steps (parts with budgets >= N) as one study",
+    )
     a = p.parse_args()
+    if a.budget is not None and (not a.report or a.budget < 1):
+        p.error("--budget takes a positive number of env steps, with --report")
     if a.report and a.archive and len(a.report) != 1:
         p.error("--archive keeps one sweep dir: give --report one")
     if not a.report:
         train_part(a)
     sweeps = a.report or [a.sweep_dir]
-    report(sweeps, a.out_dir)  # first: it refuses what is not a fig7 part
+    report(sweeps, a.out_dir, a.budget)  # first: it refuses what is not a fig7 part
     if a.archive:
         archive(sweeps[0], a.archive)
         print(f"kept {sweeps[0]} in {a.archive}")

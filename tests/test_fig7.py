@@ -154,3 +154,33 @@ def test_steps_to_fractions_of_the_target_height(tmp_path):
     # a 0.20 m hurdle: mu 0.5 makes 0.075 m, 25 % of 0.20 m is 0.05 m
     assert ro["runs"]["sw/ro-sn-seed0"]["target"]["value"] == 0.2
     assert ro["runs"]["sw/ro-sn-seed0"]["steps_to_target"] == {"0.25": 1000, "0.5": None, "1": None}
+
+
+def test_a_study_cut_at_a_common_budget(tmp_path, capsys):
+    """Parts trained with budgets of 3000 and 8000 steps are one study over their first
+    3000: the longer part's rows past it are left out, as if it had stopped there."""
+    short = fake_part(tmp_path / "fo", "full", total_steps=3000)
+    long = fake_part(tmp_path / "ro", "reduced", total_steps=8000)
+    rows = fig7.read_metrics(short / "fo-sn-seed0")  # 0, 1000, 2000, 3000 steps
+    assert [r["env_steps"] for r in fig7.up_to(rows, 1500)] == [0, 1000, 2000]
+    assert fig7.up_to(rows, 10**6) == rows and fig7.up_to(rows, None) == rows
+    out = fig7.report([short, long], tmp_path / "out", budget=3000)
+    result = json.loads(out.read_text())
+    assert result["steps_per_run"] == 3000
+    fo = result["variants"]["fo-sn"]["runs"]
+    assert fo["fo/fo-sn-seed0"]["env_steps"] == 3000 and not fo["fo/fo-sn-seed0"]["capped"]
+    assert fo["fo/fo-sn-seed1"]["capped"]  # it stopped at 2000 steps
+    assert result["variants"]["ro-sn"]["runs"]["ro/ro-sn-seed1"]["capped"]
+    assert (tmp_path / "fo" / "fo-sn-seed0" / "metrics.jsonl").exists()  # the parts untouched
+
+    with pytest.raises(SystemExit) as stop:
+        fig7.report([short, long], tmp_path / "out2", budget=5000)
+    assert stop.value.code == 2
+    assert (
+        capsys.readouterr().err
+        == "fig7.py: --budget 5000 is over a part's budget (3000 env steps)\n"
+    )
+    twin = fake_part(tmp_path / "again" / "fo", "full")
+    with pytest.raises(SystemExit):
+        fig7.report([short, twin], tmp_path / "out3")
+    assert "two parts share a folder name" in capsys.readouterr().err
