@@ -98,10 +98,11 @@ def add_first_stage(table: dict, dirs: list[pathlib.Path], task: str) -> None:
 
 def add_target_fractions(table: dict, dirs: list[pathlib.Path]) -> None:
     """The env steps each run took to raise the curriculum's value to 25 / 50 / 100 % of
-    its target (the value at mu = 1: the running jump's 0.40 m), `steps_to_target`, and
-    each variant's mean over the runs that got there. steps_to counts fractions of mu
-    instead; the two differ where the value starts away from 0 (the obstacle, at -0.05 m,
-    is 0.0625 m high at mu 0.25, and 25 % of 0.40 m comes at mu 0.33)."""
+    its target (the value at mu = 1: the running jump's 0.40 m), `steps_to_target`, with
+    each variant's mean over the runs that got there; and where each run ended,
+    `final_value`, with each variant's mean. steps_to counts fractions of mu instead; the
+    two differ where the value starts away from 0 (the obstacle, at -0.05 m, is 0.0625 m
+    high at mu 0.25, and 25 % of 0.40 m comes at mu 0.33)."""
     runs = {f"{d.parent.name}/{d.name}": d for d in dirs}
     for group in table.values():
         for key, run in group["runs"].items():
@@ -110,7 +111,13 @@ def add_target_fractions(table: dict, dirs: list[pathlib.Path]) -> None:
             target = float(spec.value(1.0))
             rows = read_metrics(runs[key])
             run["target"] = {"value": round(target, 6), "unit": spec.unit}
+            # where it got to: the study's reading when a budget ends short of the marks
+            run["final_value"] = rows[-1]["curriculum_value"] if rows else None
             run["steps_to_target"] = {f"{f:g}": steps_to_value(rows, f * target) for f in FRACTIONS}
+        finals = [run["final_value"] for run in group["runs"].values()]
+        group["mean_final_value"] = (
+            round(sum(finals) / len(finals), 4) if finals and None not in finals else None
+        )
         group["mean_steps_to_target"], group["reached_target"] = {}, {}
         for k in (f"{f:g}" for f in FRACTIONS):
             steps = [run["steps_to_target"][k] for run in group["runs"].values()]

@@ -151,6 +151,8 @@ def test_steps_to_fractions_of_the_target_height(tmp_path):
     assert fo["runs"]["sw/fo-sn-seed1"]["steps_to_target"] == {"0.25": 2000, "0.5": None, "1": None}
     assert fo["mean_steps_to_target"] == {"0.25": 2000, "0.5": 3000, "1": 4000}
     assert fo["reached_target"] == {"0.25": "2/2", "0.5": "1/2", "1": "1/2"}
+    assert fo["runs"]["sw/fo-sn-seed1"]["final_value"] == pytest.approx(0.175)
+    assert fo["mean_final_value"] == pytest.approx((0.40 + 0.175) / 2, abs=1e-4)
     # a 0.20 m hurdle: mu 0.5 makes 0.075 m, 25 % of 0.20 m is 0.05 m
     assert ro["runs"]["sw/ro-sn-seed0"]["target"]["value"] == 0.2
     assert ro["runs"]["sw/ro-sn-seed0"]["steps_to_target"] == {"0.25": 1000, "0.5": None, "1": None}
