@@ -124,6 +124,22 @@ def add_target_fractions(table: dict, dirs: list[pathlib.Path]) -> None:
             group["mean_steps_to_target"][k], group["reached_target"][k] = mean_over_reached(steps)
 
 
+def add_mean_success(table: dict, dirs: list[pathlib.Path]) -> None:
+    """Each run's mean training success rate over its rows (at whatever mu it was), and
+    its variant's mean: where a variant never moves the curriculum, whether its runs came
+    near the rule's bar is the reading left."""
+    runs = {f"{d.parent.name}/{d.name}": d for d in dirs}
+    for group in table.values():
+        for key, run in group["runs"].items():
+            rows = read_metrics(runs[key])  # None where no episode ended in an iteration
+            rates = [r["success_rate"] for r in rows if r.get("success_rate") is not None]
+            run["mean_success_rate"] = round(sum(rates) / len(rates), 4) if rates else None
+        means = [run["mean_success_rate"] for run in group["runs"].values()]
+        group["mean_success_rate"] = (
+            round(sum(means) / len(means), 4) if means and None not in means else None
+        )
+
+
 def _round(v):
     return float(f"{v:.5g}") if isinstance(v, float) else v
 
@@ -215,6 +231,7 @@ def report(
     table = steps_to_table(dirs)
     add_first_stage(table, dirs, task)
     add_target_fractions(table, dirs)
+    add_mean_success(table, dirs)
     for group in table.values():
         for run in group["runs"].values():
             run["capped"] = run["env_steps"] < steps

@@ -31,6 +31,8 @@ def fake_run(path, mus, obstacle_height=0.40, obs="full", seed=0):
             "env_steps": 1000 * i,
             "mu": m,
             "curriculum_value": height(m, obstacle_height),
+            # of the training episodes at that mu (none ended in the first): any stand-in
+            "success_rate": m if i else None,
             "loss/v_loss": 0.5,
             "reward/forward_velocity": 1 / 3,
         }
@@ -92,6 +94,7 @@ def test_a_study_from_two_parts_one_kept_small(tmp_path):
         "env_steps": 1000,
         "mu": 0.2,
         "curriculum_value": pytest.approx(height(0.2, 0.40), abs=1e-5),
+        "success_rate": 0.2,
         "reward/forward_velocity": 0.33333,
     }
     assert json.loads(rows.decode().splitlines()[-1])["eval/success_rate"] == 0.25
@@ -152,6 +155,9 @@ def test_steps_to_fractions_of_the_target_height(tmp_path):
     assert fo["mean_steps_to_target"] == {"0.25": 2000, "0.5": 3000, "1": 4000}
     assert fo["reached_target"] == {"0.25": "2/2", "0.5": "1/2", "1": "1/2"}
     assert fo["runs"]["sw/fo-sn-seed1"]["final_value"] == pytest.approx(0.175)
+    fig7.add_mean_success(table, [a, b, c])  # the success rates of the fake rows
+    assert fo["runs"]["sw/fo-sn-seed0"]["mean_success_rate"] == pytest.approx(2.29 / 4)
+    assert fo["mean_success_rate"] == pytest.approx((2.29 / 4 + 0.8 / 2) / 2, abs=1e-4)
     assert fo["mean_final_value"] == pytest.approx((0.40 + 0.175) / 2, abs=1e-4)
     # a 0.20 m hurdle: mu 0.5 makes 0.075 m, 25 % of 0.20 m is 0.05 m
     assert ro["runs"]["sw/ro-sn-seed0"]["target"]["value"] == 0.2
