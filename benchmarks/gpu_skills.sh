@@ -45,10 +45,14 @@
 # env.impl=jax` keeps jax).
 # Needs the wheels in .wheels/ (bash ../shared/bench/gpu_wheels.sh .wheels, then rm
 # .wheels/pyopengl-* .wheels/glfw-*: only rendering uses them, here it is 3.3 MB of the carry) and
-# runs from the repo root. The tree (~31.5 MB) and .wheels/ (~35.4 MB) come to 66.9 of a call's
-# 64 MiB (67.1 MB), so carry them packed: `bash benchmarks/gpu_skills.sh --pack` (here) writes
-# .wheels/site.tar.xz (17.1 MB), and a call carries [".wheels/site.tar.xz", "REVISION"],
-# which leaves ~18 MB beside the tree. Keep new committed results small all the same
+# runs from the repo root. The wheels (~35.4 MB) travel packed: `bash benchmarks/gpu_skills.sh
+# --pack` (here) writes .wheels/site.tar.xz (17.1 MB), and a call carries
+# [".wheels/site.tar.xz", "REVISION"]. The tree (~42 MB, nearly all benchmarks/results/) leaves
+# room beside it for that but not for a warp piece too: take the results out of the tree for
+# the device calls (`bash benchmarks/slim_tree.sh on`, here; `off` after, before committing),
+# and then one call carries site.tar.xz with .wp/warpsite.0, the next the other two pieces
+# (the first call's command copies site.tar.xz to /tmp/keep/ there, and the second copies it
+# back into .wheels/ before --start). Keep new committed results small all the same
 # (quantised PNGs, metrics rounded to 5 significant digits, as those committed are). The
 # copy there has only the last landed .git under this session's tree: write `git rev-parse
 # --short HEAD > REVISION` here first and carry it with the wheels, so skills.json names
