@@ -268,16 +268,16 @@ def report(
 
 
 def _report_up_to(sweeps: list[pathlib.Path], out_dir: pathlib.Path, budget: int) -> pathlib.Path:
-    """report() of copies of the parts cut at `budget` env steps (archive(), up_to), the
-    copies' indexes saying that budget."""
+    """report() of copies of the parts cut at `budget` env steps (archive(), up_to): the
+    copies' indexes say that budget, their part.json the one each trained with."""
     with tempfile.TemporaryDirectory() as tmp:
-        cut = []
-        for s in sweeps:
-            archive(s, pathlib.Path(tmp) / s.name, budget)
-            index_file = pathlib.Path(tmp) / s.name / SWEEP_INDEX
-            index = json.loads(index_file.read_text()) | {"total_steps": budget}
-            index_file.write_text(json.dumps(index, indent=2) + "\n")
-            cut.append(pathlib.Path(tmp) / s.name)
+        cut = [pathlib.Path(tmp) / s.name for s in sweeps]
+        for s, copy in zip(sweeps, cut, strict=True):
+            archive(s, copy, budget)
+            index = json.loads((copy / SWEEP_INDEX).read_text())
+            part = json.loads((copy / PART).read_text()) | {"trained_steps": index["total_steps"]}
+            (copy / PART).write_text(json.dumps(part, indent=2) + "\n")
+            (copy / SWEEP_INDEX).write_text(json.dumps(index | {"total_steps": budget}) + "\n")
         return report(cut, out_dir)
 
 
@@ -346,6 +346,8 @@ def main() -> None:
         help="with --report: the runs' first N env steps (parts with budgets >= N) as one study",
     )
     a = p.parse_args()
+    if a.first_seed < 0:
+        p.error(f"--first-seed must be >= 0, got {a.first_seed}")
     if a.budget is not None and (not a.report or a.budget < 1):
         p.error("--budget takes a positive number of env steps, with --report")
     if a.report and a.archive and len(a.report) != 1:

@@ -175,6 +175,7 @@ def test_a_study_cut_at_a_common_budget(tmp_path, capsys):
     out = fig7.report([short, long], tmp_path / "out", budget=3000)
     result = json.loads(out.read_text())
     assert result["steps_per_run"] == 3000
+    assert [part["trained_steps"] for part in result["parts"]] == [3000, 8000]
     fo = result["variants"]["fo-sn"]["runs"]
     assert fo["fo/fo-sn-seed0"]["env_steps"] == 3000 and not fo["fo/fo-sn-seed0"]["capped"]
     assert fo["fo/fo-sn-seed1"]["capped"]  # it stopped at 2000 steps
