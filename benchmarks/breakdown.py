@@ -184,6 +184,7 @@ def measure(config, repeats: int, trace: pathlib.Path | None) -> dict:
         "num_minibatches": cfg.num_minibatches,
         "num_epochs": cfg.num_epochs,
         "network": cfg.network,
+        "gae_unroll": cfg.gae_unroll,
         "substeps": substeps,
         "repeats": repeats,
         "warm_s": round(warm_s, 1),

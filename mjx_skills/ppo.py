@@ -7,7 +7,8 @@ finished, then run the SGD epochs. It is data-parallel over the devices of a mes
 are split along axis "d", gradients, normaliser statistics and curriculum statistics are
 reduced across it, so every device holds the same parameters and the same mu.
 
-From brax we take `ppo.losses.compute_ppo_loss` (GAE + clipped objective),
+From brax we take its PPO loss (GAE + clipped objective; `losses.ppo_loss` restates
+`ppo.losses.compute_ppo_loss` so its GAE can run unrolled),
 `ppo.networks` (policy/value MLPs and the inference fn) and `acme.running_statistics`
 (observation normalisation); not `ppo.train` (DESIGN.md says why).
 """
@@ -25,6 +26,7 @@ from flax import struct
 from jax.sharding import Mesh
 from jax.sharding import PartitionSpec as P
 
+from mjx_skills import losses
 from mjx_skills.brax_parts import distribution, running_statistics
 from mjx_skills.brax_parts import losses as ppo_losses
 from mjx_skills.brax_parts import networks as ppo_networks
@@ -36,7 +38,13 @@ from mjx_skills.task import Task
 AXIS = "d"  # the mesh axis envs are split along
 NETWORKS = {"small": (128, 128), "large": (256, 256)}
 # Upper bounds that catch typos (10**30 envs) before they fail deep inside XLA.
-LIMITS = {"num_envs": 2**22, "unroll_length": 10_000, "num_minibatches": 2**22, "num_epochs": 1000}
+LIMITS = {
+    "num_envs": 2**22,
+    "unroll_length": 10_000,
+    "num_minibatches": 2**22,
+    "num_epochs": 1000,
+    "gae_unroll": 10_000,
+}
 MAX_LAYER = 65_536
 # The observation normaliser's floor on a feature's std (brax's default is 1e-6; rsl_rl
 # adds 1e-2). A feature held constant for a while (the curriculum value an env-driven task
@@ -100,6 +108,10 @@ class PPOConfig:
     max_action_std_from_mu: float = 0.0
     discount: float = 0.99  # 1 s horizon at 100 Hz
     gae_lambda: float = 0.95
+    # control steps of GAE's backward recursion per device loop step (losses.gae): 1 is
+    # brax's scan; unroll_length lays it out whole, fewer, smaller loop steps in each of
+    # the num_epochs x num_minibatches SGD steps. The same maths either way
+    gae_unroll: int = 1
     clipping_epsilon: float = 0.2
     max_grad_norm: float = 1.0
     reward_scaling: float = 1.0
@@ -489,16 +501,17 @@ def sgd(loss_fn, optimizer, params, opt_state, normalizer, data, key, cfg: PPOCo
 
 
 def make_loss_fn(networks, cfg: PPOConfig):
-    """brax's clipped PPO loss with this config's discount, GAE and clipping; the entropy
-    cost is left as a keyword (it may follow mu, `entropy_cost_at`)."""
+    """brax's clipped PPO loss (`losses.ppo_loss`) with this config's discount, GAE and
+    clipping; the entropy cost is left as a keyword (it may follow mu, `entropy_cost_at`)."""
     return functools.partial(
-        ppo_losses.compute_ppo_loss,
+        losses.ppo_loss,
         ppo_network=networks,
         discounting=cfg.discount,
         reward_scaling=cfg.reward_scaling,
         gae_lambda=cfg.gae_lambda,
         clipping_epsilon=cfg.clipping_epsilon,
         normalize_advantage=True,
+        gae_unroll=cfg.gae_unroll,
     )
 
 

@@ -172,6 +172,17 @@ def test_the_curriculum_can_judge_the_success_rate_instead_of_the_return(cfg):
     assert row["curriculum_success"] == 0.5 and "curriculum_return" not in row
 
 
+def test_gae_unroll_reaches_the_loss_and_is_validated():
+    """The loss the update runs unrolls GAE as the config says (tests/test_losses.py: the
+    same loss either way); a count outside 1..10000 is refused."""
+    loss = ppo.make_loss_fn(None, ppo.PPOConfig(gae_unroll=20))
+    assert loss.keywords["gae_unroll"] == 20
+    assert ppo.make_loss_fn(None, ppo.PPOConfig()).keywords["gae_unroll"] == 1  # brax's scan
+    for bad in (0, 10_001):
+        with pytest.raises(ValueError, match="gae_unroll must be in 1..10000"):
+            ppo.PPOConfig(gae_unroll=bad).validate()
+
+
 def test_entropy_cost_follows_mu_when_a_final_one_is_set():
     fixed = ppo.PPOConfig(entropy_cost=1e-2)
     assert ppo.entropy_cost_at(fixed, jnp.float32(1.0)) == 1e-2
