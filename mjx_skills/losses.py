@@ -5,9 +5,9 @@ This is `brax.training.agents.ppo.losses.compute_ppo_loss` at the settings we tr
 with (a scalar critic, no value clipping), same inputs, same metrics. Why our own: brax
 runs GAE as a `lax.scan` over the unroll's T steps inside every minibatch's loss, so one
 iteration's SGD walks num_epochs x num_minibatches T-step device loops (4 x 32 x 20 =
-2560 loop steps at the GPU preset), each tiny. On a GPU a loop step is a launch of its
-own, so `unroll` = T, which lays the recursion out as straight-line code for XLA to
-fuse, may shorten the SGD phase (unmeasured: benchmarks/breakdown.py with
+2560 loop steps at the GPU preset), each tiny. On a GPU each loop step costs at least a
+kernel launch, so `unroll` = T, which lays the recursion out as straight-line code for
+XLA to fuse, may shorten the SGD phase (unmeasured: benchmarks/breakdown.py with
 `--set ppo.gae_unroll=20` against 1 says). The maths does not change with it:
 tests/test_losses.py holds this loss equal to brax's at both.
 """

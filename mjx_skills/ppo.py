@@ -109,8 +109,9 @@ class PPOConfig:
     discount: float = 0.99  # 1 s horizon at 100 Hz
     gae_lambda: float = 0.95
     # control steps of GAE's backward recursion per device loop step (losses.gae): 1 is
-    # brax's scan; unroll_length lays it out whole, fewer, smaller loop steps in each of
-    # the num_epochs x num_minibatches SGD steps. The same maths either way
+    # brax's scan, a loop step per control step; unroll_length lays it out whole, no loop
+    # in any of the num_epochs x num_minibatches SGD steps. The same maths either way;
+    # which is faster is the GPU's to say (losses.py)
     gae_unroll: int = 1
     clipping_epsilon: float = 0.2
     max_grad_norm: float = 1.0
