@@ -48,6 +48,7 @@ from mjx_skills.plots import (
     mean_over_reached,
     plot,
     run_dirs,
+    run_key,
     steps_to_table,
 )
 from mjx_skills.sweep import cells, run_sweep
@@ -74,6 +75,13 @@ KEPT = (
 )
 
 
+def _mean(values: list[float | None]) -> float | None:
+    """The mean to 4 decimals; None where there is none or a value is missing."""
+    if not values or None in values:
+        return None
+    return round(sum(values) / len(values), 4)
+
+
 def steps_to_value(rows: list[dict], value: float) -> int | None:
     """The env steps of the first metrics row whose curriculum value is at least `value`
     (None: never)."""
@@ -88,7 +96,7 @@ def add_first_stage(table: dict, dirs: list[pathlib.Path], task: str) -> None:
     the env steps it took (None: never)."""
     if task != "running_jump":
         return
-    runs = {f"{d.parent.name}/{d.name}": d for d in dirs}
+    runs = {run_key(d): d for d in dirs}
     for group in table.values():
         for key, run in group["runs"].items():
             run["steps_to_obstacle"] = steps_to_value(read_metrics(runs[key]), 0.0)
@@ -103,7 +111,7 @@ def add_target_fractions(table: dict, dirs: list[pathlib.Path]) -> None:
     `final_value`, with each variant's mean. steps_to counts fractions of mu instead; the
     two differ where the value starts away from 0 (the obstacle, at -0.05 m, is 0.0625 m
     high at mu 0.25, and 25 % of 0.40 m comes at mu 0.33)."""
-    runs = {f"{d.parent.name}/{d.name}": d for d in dirs}
+    runs = {run_key(d): d for d in dirs}
     for group in table.values():
         for key, run in group["runs"].items():
             config = json.loads((runs[key] / CONFIG).read_text())
@@ -115,9 +123,7 @@ def add_target_fractions(table: dict, dirs: list[pathlib.Path]) -> None:
             run["final_value"] = rows[-1]["curriculum_value"] if rows else None
             run["steps_to_target"] = {f"{f:g}": steps_to_value(rows, f * target) for f in FRACTIONS}
         finals = [run["final_value"] for run in group["runs"].values()]
-        group["mean_final_value"] = (
-            round(sum(finals) / len(finals), 4) if finals and None not in finals else None
-        )
+        group["mean_final_value"] = _mean(finals)
         group["mean_steps_to_target"], group["reached_target"] = {}, {}
         for k in (f"{f:g}" for f in FRACTIONS):
             steps = [run["steps_to_target"][k] for run in group["runs"].values()]
@@ -128,16 +134,14 @@ def add_mean_success(table: dict, dirs: list[pathlib.Path]) -> None:
     """Each run's mean training success rate over its rows (at whatever mu it was), and
     its variant's mean: where a variant never moves the curriculum, whether its runs came
     near the rule's bar is the reading left."""
-    runs = {f"{d.parent.name}/{d.name}": d for d in dirs}
+    runs = {run_key(d): d for d in dirs}
     for group in table.values():
         for key, run in group["runs"].items():
             rows = read_metrics(runs[key])  # None where no episode ended in an iteration
             rates = [r["success_rate"] for r in rows if r.get("success_rate") is not None]
-            run["mean_success_rate"] = round(sum(rates) / len(rates), 4) if rates else None
+            run["mean_success_rate"] = _mean(rates)
         means = [run["mean_success_rate"] for run in group["runs"].values()]
-        group["mean_success_rate"] = (
-            round(sum(means) / len(means), 4) if means and None not in means else None
-        )
+        group["mean_success_rate"] = _mean(means)
 
 
 def _round(v):

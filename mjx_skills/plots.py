@@ -120,6 +120,11 @@ def steps_to(rows: list[dict], fraction: float) -> int | None:
     return None
 
 
+def run_key(run_dir: pathlib.Path) -> str:
+    """A run's name in a table: its sweep (or parent) folder and its own, `fo/fo-sn-seed0`."""
+    return f"{run_dir.parent.name}/{run_dir.name}"
+
+
 def steps_to_table(dirs: list[pathlib.Path], fractions=FRACTIONS) -> dict[str, dict]:
     """Per label (runs that differ only by seed): each run's env steps to reach each
     fraction of the curriculum, and the mean over the runs that got there with how many
@@ -129,7 +134,7 @@ def steps_to_table(dirs: list[pathlib.Path], fractions=FRACTIONS) -> dict[str, d
     groups: dict[str, dict] = defaultdict(lambda: {"runs": {}})
     for d, config, name in zip(dirs, configs, group_labels(configs), strict=True):
         rows = read_metrics(d)
-        groups[name]["runs"][f"{d.parent.name}/{d.name}"] = {
+        groups[name]["runs"][run_key(d)] = {
             "seed": config["seed"],
             "final_mu": rows[-1]["mu"] if rows else None,
             "env_steps": rows[-1]["env_steps"] if rows else 0,
