@@ -271,13 +271,27 @@ def report(
     return out
 
 
+def _rewrite_config(run: pathlib.Path, budget: int) -> None:
+    """A cut copy's config: the budget it is compared at; no time cap if it got there."""
+    config = json.loads((run / CONFIG).read_text()) | {"total_steps": budget}
+    rows = read_metrics(run)
+    if rows and rows[-1]["env_steps"] >= budget:
+        config["max_minutes"] = 0.0
+    (run / CONFIG).write_text(json.dumps(config, indent=2) + "\n")
+
+
 def _report_up_to(sweeps: list[pathlib.Path], out_dir: pathlib.Path, budget: int) -> pathlib.Path:
     """report() of copies of the parts cut at `budget` env steps (archive(), up_to): the
-    copies' indexes say that budget, their part.json the one each trained with."""
+    copies' indexes and run configs say that budget, their part.json the one each trained
+    with. A run that got to the budget under a time cap has the cap taken out of its
+    copy's config, which it never reached, so runs that differ only in such stopping
+    rules are seeds of one variant."""
     with tempfile.TemporaryDirectory() as tmp:
         cut = [pathlib.Path(tmp) / s.name for s in sweeps]
         for s, copy in zip(sweeps, cut, strict=True):
             archive(s, copy, budget)
+            for run in run_dirs([copy]):
+                _rewrite_config(run, budget)
             index = json.loads((copy / SWEEP_INDEX).read_text())
             part = json.loads((copy / PART).read_text()) | {"trained_steps": index["total_steps"]}
             (copy / PART).write_text(json.dumps(part, indent=2) + "\n")

@@ -193,3 +193,48 @@ def test_a_study_cut_at_a_common_budget(tmp_path, capsys):
     with pytest.raises(SystemExit):
         fig7.report([short, twin], tmp_path / "out3")
     assert "two parts share a folder name" in capsys.readouterr().err
+
+
+def one_run_part(path, seed, mus, **config_fields):
+    """A sweep dir of one run (`fig7.py --seeds 1 --first-seed SEED`), its config with
+    `config_fields` set (None: the field left out, as a run saved before it existed)."""
+    run = fake_run(path / f"fo-sn-seed{seed}", mus, seed=seed)
+    config = json.loads((run / "config.json").read_text())
+    for name, value in config_fields.items():
+        group, _, field = name.rpartition(".")
+        owner = config[group] if group else config
+        owner.pop(field) if value is None else owner.update({field: value})
+    (run / "config.json").write_text(json.dumps(config))
+    index = {"task": "running_jump", "total_steps": config["total_steps"], "runs": []}
+    index["runs"] = [{"run_dir": run.name, "finished": True}]
+    (path / "sweep.json").write_text(json.dumps(index))
+    (path / "part.json").write_text(json.dumps({"obs": "full", "minutes": 1.0}))
+    return path
+
+
+def test_seeds_run_apart_with_other_caps_are_one_variant(tmp_path):
+    """Seed 0 trained for 3000 steps under a 7.5-minute cap, seed 1 for 8000 under 9
+    minutes by an older commit (its config has no gae_unroll): cut at 3000 steps, which
+    both reached, they differ only by seed, so they are one variant of two seeds."""
+    a = one_run_part(
+        tmp_path / "fo_sn_0", 0, [0.0, 0.2, 0.5, 1.0], total_steps=3000, max_minutes=7.5
+    )
+    b = one_run_part(
+        tmp_path / "fo_sn_1",
+        1,
+        [0.0, 0.1, 0.2, 0.4, 0.6],
+        total_steps=8000,
+        max_minutes=9.0,
+        **{"ppo.gae_unroll": None},
+    )
+    result = json.loads(fig7.report([a, b], tmp_path / "out", budget=3000).read_text())
+    assert list(result["variants"]) == ["fo-sn"]
+    runs = result["variants"]["fo-sn"]["runs"]
+    assert sorted(runs) == ["fo_sn_0/fo-sn-seed0", "fo_sn_1/fo-sn-seed1"]
+    assert runs["fo_sn_1/fo-sn-seed1"]["final_mu"] == 0.4  # the row at 3000 steps
+
+    # a run the cap stopped short of the budget keeps its cap, so it is told apart from
+    # one that got there (whose cut copy has none)
+    c = one_run_part(tmp_path / "fo_sn_2", 2, [0.0, 0.1], total_steps=8000, max_minutes=9.0)
+    result = json.loads(fig7.report([a, c], tmp_path / "out2", budget=3000).read_text())
+    assert sorted(result["variants"]) == ["fo-sn max_minutes=0.0", "fo-sn max_minutes=9.0"]
