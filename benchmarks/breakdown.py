@@ -50,7 +50,7 @@ from throughput import comma_names, comma_sizes, raw_physics_steps_per_s
 
 from mjx_skills import ppo
 from mjx_skills.config import PRESETS, override
-from mjx_skills.env import IMPLS
+from mjx_skills.env import ENV_AXIS, IMPLS
 from mjx_skills.train import Run
 
 
@@ -82,7 +82,9 @@ def phase_functions(run: Run) -> dict[str, Callable]:
     def physics_phase(trajectory):
         """The physics of each recorded step, from the state the env stepped from."""
         control = jax.vmap(env.control)
-        step = jax.vmap(functools.partial(env.physics_step, nworld=cfg.num_envs))
+        # named as step_batch names it: warp's contact flags read a world's index from it
+        physics_step = functools.partial(env.physics_step, nworld=cfg.num_envs)
+        step = jax.vmap(physics_step, axis_name=ENV_AXIS)
 
         wrench = jax.vmap(lambda mu, contacts: env.assist_wrench(env.task.params(mu), contacts))
 
