@@ -321,10 +321,14 @@ def put_model(model: mujoco.MjModel, impl: str) -> mjx.Model:
     return model.replace(opt=model.opt.replace(_impl=model.opt._impl.replace(warn_overflow=quiet)))
 
 
-def contacts_per_world(model: mujoco.MjModel) -> int:
-    """The contact slots impl="jax" allocates for the model: every contact its collision
-    pairs can make. impl="warp" gets this many per world, so neither impl drops one."""
-    return int(mjx.make_data(mjx.put_model(model))._impl.contact.dist.shape[0])
+def capacity_per_world(model: mujoco.MjModel) -> tuple[int, int]:
+    """The contact slots and constraint rows impl="jax" allocates for the model: every
+    contact its collision pairs can make, and the rows of all of them and of every joint
+    limit. impl="warp" gets as many per world (naconmax, njmax), so neither impl drops a
+    contact: warp's own default of 64 rows (16 contacts of 4 pyramid rows) overflowed on
+    the platforms, dropping contacts under the robot as it landed."""
+    impl = mjx.make_data(mjx.put_model(model))._impl
+    return int(impl.contact.dist.shape[0]), int(impl.efc_J.shape[0])
 
 
 class Env:
@@ -345,7 +349,7 @@ class Env:
         if task.assist is not None and not task.contact_pairs:
             raise ValueError(f"task {task.name!r} has an assist but reads no contact pairs")
         self.model = put_model(self.mj_model, config.impl)
-        self._contacts_per_world = contacts_per_world(self.mj_model)
+        self._contacts_per_world, self._rows_per_world = capacity_per_world(self.mj_model)
         self._templates: dict[int | None, mjx.Data] = {}
         rest = mujoco.MjData(self.mj_model)  # the mocap poses the scene file gives
         self._default_mocap = (
@@ -389,7 +393,10 @@ class Env:
                     mjx.make_data(self.model)
                     if nworld is None
                     else mjx.make_data(
-                        self.mj_model, impl="warp", naconmax=self._contacts_per_world * nworld
+                        self.mj_model,
+                        impl="warp",
+                        naconmax=self._contacts_per_world * nworld,
+                        njmax=self._rows_per_world,
                     )
                 )
         return self._templates[nworld]

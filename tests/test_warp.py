@@ -15,7 +15,7 @@ from helpers import c_touching_pairs
 
 from mjx_skills.config import PRESETS, override
 from mjx_skills.env import ENV_AXIS, Env, EnvConfig, warp_installed
-from mjx_skills.tasks import wall_backflip
+from mjx_skills.tasks import double_jump, wall_backflip
 from mjx_skills.train import train
 
 pytestmark = pytest.mark.skipif(not warp_installed(), reason="MuJoCo Warp is not installed")
@@ -86,6 +86,41 @@ def test_warp_contacts_match_mujoco_c():
         got = {n for n, c in zip(names, np.asarray(contacts[w]), strict=True) if c}
         p = jax.tree.map(lambda x, w=w: x[w], physics)
         assert got == c_touching_pairs(env, p.qpos, ctrl[w], p.mocap_pos, p.mocap_quat), w
+
+
+# The planar robot fallen against the platform's front face at mu = 1, trunk, calves and
+# feet in contact: MuJoCo C makes 21 contacts of this pose, 100 constraint rows, past the 64
+# rows per world that warp allocates by default (which dropped contacts on landing).
+PILED_QPOS = [1.98, 0.29, -0.16, 0.86, -0.08, -0.39, -0.38, 0.78, -0.11, 1.08, -0.45, 0.62]
+PILED_QPOS += [-0.51, 0.64, -1.16]
+
+
+def c_constraint_rows(env, qpos, mocap_pos, mocap_quat) -> int:
+    import mujoco
+
+    d = mujoco.MjData(env.mj_model)
+    d.qpos[:], d.mocap_pos[:], d.mocap_quat[:] = qpos, mocap_pos, mocap_quat
+    mujoco.mj_forward(env.mj_model, d)
+    return d.nefc
+
+
+def test_warp_has_a_row_for_every_constraint_of_a_pile_up():
+    """Each world's constraint rows (warp's njmax) hold all that a pile-up of contacts on
+    the platforms makes: warp counts them past its arrays' end and drops the rest."""
+    from mujoco import mjx
+
+    env = Env(double_jump.TASK, EnvConfig(impl="warp"))
+    boxes = jax.jit(env.reset_batch)(jax.random.split(jax.random.key(0), 2), jnp.ones(2)).physics
+    template = env.data_template(2)
+
+    def rows_used(mocap_pos, mocap_quat):
+        data = template.replace(qpos=jnp.asarray(PILED_QPOS), mocap_pos=mocap_pos)
+        return mjx.forward(env.model, data.replace(mocap_quat=mocap_quat))._impl.nefc
+
+    used = jax.jit(jax.vmap(rows_used))(boxes.mocap_pos, boxes.mocap_quat)
+    c_rows = c_constraint_rows(env, PILED_QPOS, boxes.mocap_pos[0], boxes.mocap_quat[0])
+    assert c_rows > 64  # the pose asks for more than warp's default
+    assert np.all(used > 64) and np.all(used <= template._impl.efc__J.shape[0]), used
 
 
 def test_warp_asks_for_the_batch_api():
