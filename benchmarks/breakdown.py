@@ -26,6 +26,9 @@ code, rollout - env the policy, iteration - rollout - sgd the rest inside the it
 `mjx.step` from the home pose), for reference: a different trajectory, so not a phase.
 --trace DIR also writes a jax.profiler trace of three iterations of each configuration
 (TensorBoard's profile plugin or Perfetto read it).
+--sgd-gae-unrolls 1,20 times the sgd phase alone instead, once per `ppo.gae_unroll`, on
+one rollout's data, the unrolls' calls taking turns: an A/B of GAE's loop that costs one
+rollout compile and one sgd compile per unroll.
 """
 
 from __future__ import annotations
@@ -198,6 +201,34 @@ def measure(config, repeats: int, trace: pathlib.Path | None) -> dict:
     }
 
 
+def sgd_by_gae_unroll(config, unrolls: list[int], repeats: int) -> dict:
+    """Milliseconds of the sgd phase at each GAE unroll, on the same rollout's data."""
+    runs = {
+        u: Run.build(override(config, **{"ppo.gae_unroll": u}), jax.local_devices()[:1])
+        for u in unrolls
+    }
+    first = runs[unrolls[0]]
+    state = first.initial_state()
+    key = jax.random.PRNGKey(1)
+    _, data, _ = phase_functions(first)["rollout"](state, key)
+    sgd = {u: phase_functions(run)["sgd"] for u, run in runs.items()}
+    ms = median_ms(
+        {f"gae_unroll={u}": functools.partial(sgd[u], state, data, key) for u in unrolls}, repeats
+    )
+    cfg = first.config.ppo
+    return {
+        "task": config.task,
+        "impl": first.config.env.impl,
+        "num_envs": cfg.num_envs,
+        "unroll_length": cfg.unroll_length,
+        "num_minibatches": cfg.num_minibatches,
+        "num_epochs": cfg.num_epochs,
+        "network": cfg.network,
+        "repeats": repeats,
+        "sgd_ms": {k: round(v, 2) for k, v in ms.items()},
+    }
+
+
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--tasks", default="locomotion", help="comma-separated task names")
@@ -207,6 +238,9 @@ def main() -> None:
     p.add_argument("--repeats", type=int, default=10)
     p.add_argument("--trace", type=pathlib.Path, help="write jax.profiler traces under here")
     p.add_argument("--out", type=pathlib.Path, help="JSON file (default: stdout only)")
+    p.add_argument(
+        "--sgd-gae-unrolls", help="time only the sgd phase at these gae_unrolls, e.g. 1,20"
+    )
     a = p.parse_args()
     try:
         sizes = comma_sizes(a.sizes)
@@ -214,6 +248,12 @@ def main() -> None:
         p.error(f"--sizes must be comma-separated integers, got {a.sizes!r}")
     if not sizes or min(sizes) < 1 or a.repeats < 1:
         p.error("--sizes and --repeats must be >= 1")
+    try:
+        unrolls = comma_sizes(a.sgd_gae_unrolls) if a.sgd_gae_unrolls else []
+    except ValueError:
+        p.error(f"--sgd-gae-unrolls must be comma-separated integers, got {a.sgd_gae_unrolls!r}")
+    if unrolls and not all(1 <= u <= 10_000 for u in unrolls):
+        p.error("--sgd-gae-unrolls must be in 1..10000")
     configs = []
     for task in comma_names(a.tasks):
         for n in sizes:
@@ -231,7 +271,9 @@ def main() -> None:
     rows = []
     for c in configs:
         trace = a.trace and a.trace / f"{c.task}_{c.ppo.num_envs}"
-        rows.append(measure(c, a.repeats, trace))
+        rows.append(
+            sgd_by_gae_unroll(c, unrolls, a.repeats) if unrolls else measure(c, a.repeats, trace)
+        )
         print(json.dumps(rows[-1]), flush=True)
     result = {
         "device": device.device_kind,
