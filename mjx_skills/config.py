@@ -204,13 +204,16 @@ PRESETS: dict[str, TrainConfig] = {
         checkpoint_every=10,
         ppo=PPOConfig(num_envs=64, unroll_length=32, num_minibatches=4, num_epochs=4),
     ),
-    # One GPU: the full configuration.
+    # One GPU: the full configuration, GAE laid out over the whole unroll (half the SGD
+    # phase's time on an H200: sgd_gae_unroll_h200.json).
     "gpu": TrainConfig(
         total_steps=200_000_000,
         eval_every=25,
         eval_envs=256,
         checkpoint_every=50,
-        ppo=PPOConfig(num_envs=8192, unroll_length=20, num_minibatches=32, num_epochs=4),
+        ppo=PPOConfig(
+            num_envs=8192, unroll_length=20, num_minibatches=32, num_epochs=4, gae_unroll=20
+        ),
     ),
     # A few seconds of training for smoke tests.
     "tiny": TrainConfig(

@@ -7,9 +7,10 @@ runs GAE as a `lax.scan` over the unroll's T steps inside every minibatch's loss
 iteration's SGD walks num_epochs x num_minibatches T-step device loops (4 x 32 x 20 =
 2560 loop steps at the GPU preset), each tiny. On a GPU each loop step costs at least a
 kernel launch, so `unroll` = T, which lays the recursion out as straight-line code for
-XLA to fuse, may shorten the SGD phase (unmeasured: benchmarks/breakdown.py with
-`--set ppo.gae_unroll=20` against 1 says). The maths does not change with it:
-tests/test_losses.py holds this loss equal to brax's at both.
+XLA to fuse, shortens the SGD phase: 62.4 -> 32.0 ms on an H200 at the GPU preset
+(benchmarks/results/sgd_gae_unroll_h200.json; `breakdown.py --sgd-gae-unrolls 1,20`).
+The maths does not change with it: tests/test_losses.py holds this loss equal to brax's
+at both.
 """
 
 from __future__ import annotations

@@ -110,8 +110,9 @@ class PPOConfig:
     gae_lambda: float = 0.95
     # control steps of GAE's backward recursion per device loop step (losses.gae): 1 is
     # brax's scan, a loop step per control step; unroll_length lays it out whole, no loop
-    # in any of the num_epochs x num_minibatches SGD steps. The same maths either way;
-    # which is faster is the GPU's to say (losses.py)
+    # in any of the num_epochs x num_minibatches SGD steps. The same maths either way. On
+    # an H200 at the GPU preset, 20 (or 5) halves the SGD phase (62 -> 32 ms,
+    # sgd_gae_unroll_h200.json), so that preset sets 20; on 2 CPU cores it was slower.
     gae_unroll: int = 1
     clipping_epsilon: float = 0.2
     max_grad_norm: float = 1.0
