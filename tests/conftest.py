@@ -2,7 +2,8 @@
 
 The persistent compilation cache is pointed at <repo>/.jax_cache (git-ignored) before jax
 is imported, so a second test run reuses the compiled env step (~20 s -> ~4 s on 2 cores).
-Set JAX_COMPILATION_CACHE_DIR yourself to move or disable it.
+Set JAX_COMPILATION_CACHE_DIR yourself to move or disable it. XLA_FLAGS gets the fast-compile
+flags below added.
 """
 
 import os
@@ -10,6 +11,13 @@ from pathlib import Path
 
 os.environ.setdefault("JAX_COMPILATION_CACHE_DIR", str(Path(__file__).parents[1] / ".jax_cache"))
 os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "0")
+# The tests compile far more than they run (a few iterations of each of dozens of configs),
+# so XLA's CPU backend optimises less: at level 1 (of 3) a PPO iteration's test took 68 s
+# cold against 104, and a 300-iteration training fixture 94 s against 113; level 0
+# compiled faster still but ran that fixture 4x slower. Set in the environment, so the
+# CLI processes the tests spawn compile alike.
+FAST_COMPILE = "--xla_backend_optimization_level=1"
+os.environ["XLA_FLAGS"] = f"{os.environ.get('XLA_FLAGS', '')} {FAST_COMPILE}".strip()
 
 import jax  # noqa: E402
 import pytest  # noqa: E402
