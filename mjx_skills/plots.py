@@ -15,7 +15,7 @@ from collections import defaultdict
 
 import numpy as np
 
-from mjx_skills.config import TrainConfig, flatten
+from mjx_skills.config import SAVED_BEFORE, TrainConfig, flatten
 from mjx_skills.logs import CONFIG, METRICS, read_metrics
 from mjx_skills.tasks import get_task
 
@@ -51,10 +51,10 @@ def label(config: dict) -> str:
 
 def group_labels(configs: list[dict]) -> list[str]:
     """One label per config: runs that differ only by seed share it; runs that differ in
-    more get the paper's label plus the settings that tell them apart. Configs are compared
-    complete (`TrainConfig.from_dict`): one saved before a field existed has its default."""
-    complete = [TrainConfig.from_dict(c).to_dict() for c in configs]
-    flat = [{k: v for k, v in flatten(c).items() if k != "seed"} for c in complete]
+    more get the paper's label plus the settings that tell them apart. A field a config
+    lacks (saved before it existed) reads as `TrainConfig.from_dict` reads it."""
+    defaults = flatten(TrainConfig().to_dict() | SAVED_BEFORE)
+    flat = [{k: v for k, v in (defaults | flatten(c)).items() if k != "seed"} for c in configs]
     base = [label(c) for c in configs]
     labels = []
     for i, f in enumerate(flat):

@@ -474,3 +474,22 @@ def test_skills_gallery_notebook(trained, monkeypatch):
         assert f"{name}: locomotion fo-sn" in text
     assert text.count("; at mu 1:") == 2
     assert "0/1" in text or "1/1" in text  # the success summary
+
+
+def test_group_labels_read_a_missing_field_as_its_default():
+    """A config saved before a field existed groups with one that has its default; one
+    that sets it otherwise is told apart by it; a field this version does not know is
+    compared like any other (plot reads old and new runs alike)."""
+    base = json.loads(json.dumps(override(PRESETS["tiny"], task="running_jump").to_dict()))
+    old = json.loads(json.dumps(base))
+    del old["ppo"]["gae_unroll"]
+    other = json.loads(json.dumps(base))
+    other["ppo"]["gae_unroll"] = 20
+    newer = json.loads(json.dumps(base)) | {"a_later_field": 1}
+    assert plots.group_labels([base, old]) == ["fo-sn", "fo-sn"]
+    assert plots.group_labels([base, old, other]) == [
+        "fo-sn gae_unroll=1",
+        "fo-sn gae_unroll=1",
+        "fo-sn gae_unroll=20",
+    ]
+    assert plots.group_labels([base, newer])[1] == "fo-sn a_later_field=1"
