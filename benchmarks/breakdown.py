@@ -133,6 +133,20 @@ def phase_functions(run: Run) -> dict[str, Callable]:
     }
 
 
+def batch_fields(run: Run) -> dict:
+    """What a result row says of the run it measured: task, impl and the PPO batch."""
+    cfg = run.config.ppo
+    return {
+        "task": run.config.task,
+        "impl": run.config.env.impl,
+        "num_envs": cfg.num_envs,
+        "unroll_length": cfg.unroll_length,
+        "num_minibatches": cfg.num_minibatches,
+        "num_epochs": cfg.num_epochs,
+        "network": cfg.network,
+    }
+
+
 def measure(config, repeats: int, trace: pathlib.Path | None) -> dict:
     """Milliseconds per iteration of each phase, and their shares of the loop's."""
     run = Run.build(config, jax.local_devices()[:1])
@@ -182,13 +196,7 @@ def measure(config, repeats: int, trace: pathlib.Path | None) -> dict:
         "host": ms["loop"] - ms["iteration"],
     }
     return {
-        "task": config.task,
-        "impl": run.config.env.impl,
-        "num_envs": cfg.num_envs,
-        "unroll_length": cfg.unroll_length,
-        "num_minibatches": cfg.num_minibatches,
-        "num_epochs": cfg.num_epochs,
-        "network": cfg.network,
+        **batch_fields(run),
         "gae_unroll": cfg.gae_unroll,
         "substeps": substeps,
         "repeats": repeats,
@@ -215,15 +223,8 @@ def sgd_by_gae_unroll(config, unrolls: list[int], repeats: int) -> dict:
     ms = median_ms(
         {f"gae_unroll={u}": functools.partial(sgd[u], state, data, key) for u in unrolls}, repeats
     )
-    cfg = first.config.ppo
     return {
-        "task": config.task,
-        "impl": first.config.env.impl,
-        "num_envs": cfg.num_envs,
-        "unroll_length": cfg.unroll_length,
-        "num_minibatches": cfg.num_minibatches,
-        "num_epochs": cfg.num_epochs,
-        "network": cfg.network,
+        **batch_fields(first),
         "repeats": repeats,
         "sgd_ms": {k: round(v, 2) for k, v in ms.items()},
     }
