@@ -29,6 +29,7 @@ ROW_FIELDS = (
     "unroll_length",
     "num_minibatches",
     "num_epochs",
+    "gae_unroll",
     "network",
     "substeps",
     "train_env_steps_per_s",
@@ -37,6 +38,7 @@ ROW_FIELDS = (
     "ratio",
     "compile_s",
     "peak_mem_bytes_per_env",
+    "constraint_rows_per_world",
 )
 
 

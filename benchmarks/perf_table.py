@@ -4,7 +4,8 @@ the file's numbers and nothing else.
 
     python benchmarks/perf_table.py benchmarks/results/throughput.json
 
-Rows: training env and physics steps/s beside the raw ceiling of the same scene and size
+Rows: the SGD phase's GAE unroll (ppo.gae_unroll; a row measured before that field existed
+ran brax's scan, 1), training env and physics steps/s beside the raw ceiling of the same scene and size
 (ratio: the issue's target is >= 0.5), compile time to the first finished iteration and
 peak device memory per env; raw-only rows (a scene without a training measurement) show
 the ceiling alone; a configuration that failed (e.g. out of memory) shows its error. Then
@@ -22,6 +23,7 @@ COLUMNS = (
     "task (scene)",
     "impl",
     "envs",
+    "GAE unroll",
     "train env steps/s",
     "train physics steps/s",
     "raw physics steps/s",
@@ -40,13 +42,15 @@ def table_row(r: dict) -> str:
     scene = r.get("scene", "").removesuffix(".xml").removeprefix("scene_")
     task = f"{r['task']} ({scene})" if scene else r["task"]
     if "error" in r:
-        cells = [task, r["impl"], str(r["num_envs"]), f"failed: {r['error']}", *["-"] * 5]
+        cells = [task, r["impl"], str(r["num_envs"]), f"failed: {r['error']}", *["-"] * 6]
         return "| " + " | ".join(cells) + " |"
     mem = r.get("peak_mem_bytes_per_env")
+    trained = r.get("train_env_steps_per_s") is not None
     cells = [
         task,
         r["impl"],
         str(r["num_envs"]),
+        str(r.get("gae_unroll", 1)) if trained else "-",  # rows before the field: brax's scan
         millions(r.get("train_env_steps_per_s")),
         millions(r.get("train_physics_steps_per_s")),
         millions(r.get("raw_physics_steps_per_s")),

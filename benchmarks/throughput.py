@@ -40,7 +40,7 @@ import mujoco
 from mujoco import mjx
 
 from mjx_skills.config import PRESETS, override
-from mjx_skills.env import Env
+from mjx_skills.env import Env, capacity_per_world
 from mjx_skills.tasks import get_task
 from mjx_skills.train import Run
 
@@ -116,6 +116,7 @@ def measure(task: str, num_envs: int, iterations: int, raw_steps: int, impl: str
         "unroll_length": config.ppo.unroll_length,
         "num_minibatches": config.ppo.num_minibatches,
         "num_epochs": config.ppo.num_epochs,
+        "gae_unroll": config.ppo.gae_unroll,
         "network": config.ppo.network,
         "substeps": substeps,
         "train_env_steps_per_s": round(sps),
@@ -124,6 +125,7 @@ def measure(task: str, num_envs: int, iterations: int, raw_steps: int, impl: str
         "ratio": round(sps * substeps / raw, 3),
         "compile_s": round(compile_s, 1),
         "peak_mem_bytes_per_env": None if peak is None else round(peak / num_envs),
+        "constraint_rows_per_world": capacity_per_world(env.mj_model)[1],
     }
 
 
@@ -134,6 +136,7 @@ def measure_raw(task: str, sizes: list[int], raw_steps: int, impl: str) -> list[
     rows = []
     for n in sizes:
         row = {"task": task, "scene": env.task.scene, "impl": impl, "num_envs": n}
+        row["constraint_rows_per_world"] = capacity_per_world(env.mj_model)[1]
         try:
             raw = raw_physics_steps_per_s(env, n, raw_steps)
         except Exception as e:  # e.g. out of memory at the largest size: keep the others

@@ -42,8 +42,10 @@ RESULT = {
 
 def test_a_trained_row_shows_its_numbers_in_millions():
     assert perf_table.table_row(TRAINED) == (
-        "| running_jump (obstacle) | jax | 8192 | 0.70 M | 2.79 M | 4.08 M | 0.69 | 9.5 | 67 |"
+        "| running_jump (obstacle) | jax | 8192 | 1 | 0.70 M | 2.79 M | 4.08 M | 0.69 | 9.5 | 67 |"
     )
+    unrolled = perf_table.table_row(TRAINED | {"gae_unroll": 20})
+    assert unrolled.startswith("| running_jump (obstacle) | jax | 8192 | 20 | 0.70 M |")
 
 
 def test_the_table_has_one_row_per_grid_row_sorted_and_the_peer_line():
@@ -61,7 +63,7 @@ def test_the_table_has_one_row_per_grid_row_sorted_and_the_peer_line():
         "| wall_backflip (wall)",
     ]
     assert "failed: RESOURCE_EXHAUSTED" in rows[0]
-    assert rows[2] == "| wall_backflip (wall) | jax | 4096 | - | - | 5.00 M | - | - | - |"
+    assert rows[2] == "| wall_backflip (wall) | jax | 4096 | - | - | - | 5.00 M | - | - | - |"
     assert lines[-1].endswith(
         "1.45 M physics steps/s; ours (running_jump, 8192 envs) 2.79 M, **1.93x** (target >= 1.5)."
     )
