@@ -7,9 +7,10 @@ the file's numbers and nothing else.
 Rows: the SGD phase's GAE unroll (ppo.gae_unroll; a row measured before that field
 existed ran brax's scan, 1), training env and physics steps/s beside the raw ceiling of
 the same scene and size (ratio: the issue's target is >= 0.5), compile time to the first
-finished iteration and peak device memory per env; raw-only rows (a scene without a training measurement) show
-the ceiling alone; a configuration that failed (e.g. out of memory) shows its error. Then
-one line on the peer (MuJoCo Playground's Go1 joystick, same job) where peer.py added it.
+finished iteration and peak device memory per env; raw-only rows (a scene without a
+training measurement) show the ceiling alone; a configuration that failed (e.g. out of
+memory) shows its error. Then one line on the peer (MuJoCo Playground's Go1 joystick, same
+job) where peer.py added it.
 """
 
 from __future__ import annotations
