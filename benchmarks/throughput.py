@@ -133,10 +133,11 @@ def measure_raw(task: str, sizes: list[int], raw_steps: int, impl: str) -> list[
     """The raw ceiling alone of a task's scene at each size (one process, one model)."""
     config = override(PRESETS["gpu"], task=task, **{"env.impl": impl})
     env = Env(get_task(task), config.env)
+    rows_per_world = capacity_per_world(env.mj_model)[1]
     rows = []
     for n in sizes:
         row = {"task": task, "scene": env.task.scene, "impl": impl, "num_envs": n}
-        row["constraint_rows_per_world"] = capacity_per_world(env.mj_model)[1]
+        row["constraint_rows_per_world"] = rows_per_world
         try:
             raw = raw_physics_steps_per_s(env, n, raw_steps)
         except Exception as e:  # e.g. out of memory at the largest size: keep the others
