@@ -205,7 +205,8 @@ PRESETS: dict[str, TrainConfig] = {
         ppo=PPOConfig(num_envs=64, unroll_length=32, num_minibatches=4, num_epochs=4),
     ),
     # One GPU: the full configuration, GAE laid out over the whole unroll (half the SGD
-    # phase's time on an H200: sgd_gae_unroll_h200.json).
+    # phase's time on an H200: sgd_gae_unroll_h200.json; 20-29 ms off each iteration on an
+    # H100, the 0.5 training/raw target met under warp at 8192: throughput_gae20_h100.json).
     "gpu": TrainConfig(
         total_steps=200_000_000,
         eval_every=25,
