@@ -11,7 +11,8 @@ memory are that configuration's alone) and adds the results as `rows` beside the
 headline fields of the first task at --num-envs. --raw-tasks x --raw-sizes add the raw
 ceiling alone (no training) for the sizes a task's training rows do not cover, one process
 per (task, impl): the scenes whose contact load differs (platforms, wall) at every size,
-without a training measurement for each.
+without a training measurement for each. With `--tasks=` (none) the grid is raw rows alone, and
+the file has no training headline (merge_throughput.py takes it as a grid).
 
 (a) raw ceiling: `lax.scan` over a batched `mjx.step` of the task's scene (the
     mjx-testspeed pattern of ../shared/bench/physics_speed.py), physics steps/s;
@@ -264,6 +265,9 @@ def main() -> None:
         a.out.write_text(json.dumps(partial, indent=1) + "\n")
 
     rows = grid_rows(a, save_partial) if a.grid else []
+    if a.grid and not comma_names(a.tasks):  # raw ceilings alone: no training to head them
+        write_result(a.out, header | dated | {"rows": rows})
+        return
     # the headline: the grid's row for --task/--num-envs/--impl where it has one
     same = [
         r for r in rows if (r["task"], r["num_envs"], r["impl"]) == (a.task, a.num_envs, a.impl)
