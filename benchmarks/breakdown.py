@@ -49,7 +49,7 @@ import jax.numpy as jnp
 from brax.training.agents.ppo import networks as ppo_networks
 from jax.sharding import PartitionSpec as P
 from skills import add_set_argument  # benchmarks/, this script's folder
-from throughput import comma_names, comma_sizes, raw_physics_steps_per_s
+from throughput import batch_fields, comma_names, comma_sizes, raw_physics_steps_per_s
 
 from mjx_skills import ppo
 from mjx_skills.config import PRESETS, override
@@ -133,20 +133,6 @@ def phase_functions(run: Run) -> dict[str, Callable]:
     }
 
 
-def batch_fields(run: Run) -> dict:
-    """What a result row says of the run it measured: task, impl and the PPO batch."""
-    cfg = run.config.ppo
-    return {
-        "task": run.config.task,
-        "impl": run.config.env.impl,
-        "num_envs": cfg.num_envs,
-        "unroll_length": cfg.unroll_length,
-        "num_minibatches": cfg.num_minibatches,
-        "num_epochs": cfg.num_epochs,
-        "network": cfg.network,
-    }
-
-
 def measure(config, repeats: int, trace: pathlib.Path | None) -> dict:
     """Milliseconds per iteration of each phase, and their shares of the loop's."""
     run = Run.build(config, jax.local_devices()[:1])
@@ -196,7 +182,7 @@ def measure(config, repeats: int, trace: pathlib.Path | None) -> dict:
         "host": ms["loop"] - ms["iteration"],
     }
     return {
-        **batch_fields(run),
+        **batch_fields(run.config),
         "gae_unroll": cfg.gae_unroll,
         "substeps": substeps,
         "repeats": repeats,
@@ -224,7 +210,7 @@ def sgd_by_gae_unroll(config, unrolls: list[int], repeats: int) -> dict:
         {f"gae_unroll={u}": functools.partial(sgd[u], state, data, key) for u in unrolls}, repeats
     )
     return {
-        **batch_fields(first),
+        **batch_fields(first.config),
         "repeats": repeats,
         "sgd_ms": {k: round(v, 2) for k, v in ms.items()},
     }

@@ -41,7 +41,7 @@ import mujoco
 from mujoco import mjx
 
 from mjx_skills.config import PRESETS, override
-from mjx_skills.env import Env, capacity_per_world
+from mjx_skills.env import Env
 from mjx_skills.tasks import get_task
 from mjx_skills.train import Run
 
@@ -94,6 +94,21 @@ def train_env_steps_per_s(config, iterations: int, devices=None) -> tuple[float,
     return iterations * config.ppo.env_steps_per_iteration / dt, compile_s, metrics
 
 
+def batch_fields(config) -> dict:
+    """What a result row says of the config it measured: task, impl and the PPO batch
+    (breakdown.py's rows too)."""
+    cfg = config.ppo
+    return {
+        "task": config.task,
+        "impl": config.env.impl,
+        "num_envs": cfg.num_envs,
+        "unroll_length": cfg.unroll_length,
+        "num_minibatches": cfg.num_minibatches,
+        "num_epochs": cfg.num_epochs,
+        "network": cfg.network,
+    }
+
+
 def peak_memory_bytes() -> int | None:
     """The device's peak bytes in use so far (None where the backend does not say)."""
     stats = jax.devices()[0].memory_stats() or {}
@@ -109,16 +124,9 @@ def measure(task: str, num_envs: int, iterations: int, raw_steps: int, impl: str
     sps, compile_s, _ = train_env_steps_per_s(config, iterations)
     substeps = config.env.substeps
     peak = peak_memory_bytes()
-    return {
-        "task": task,
-        "scene": env.task.scene,
-        "impl": impl,
-        "num_envs": num_envs,
-        "unroll_length": config.ppo.unroll_length,
-        "num_minibatches": config.ppo.num_minibatches,
-        "num_epochs": config.ppo.num_epochs,
+    fields = {"task": task, "scene": env.task.scene} | batch_fields(config)
+    return fields | {
         "gae_unroll": config.ppo.gae_unroll,
-        "network": config.ppo.network,
         "substeps": substeps,
         "train_env_steps_per_s": round(sps),
         "train_physics_steps_per_s": round(sps * substeps),
@@ -126,7 +134,7 @@ def measure(task: str, num_envs: int, iterations: int, raw_steps: int, impl: str
         "ratio": round(sps * substeps / raw, 3),
         "compile_s": round(compile_s, 1),
         "peak_mem_bytes_per_env": None if peak is None else round(peak / num_envs),
-        "constraint_rows_per_world": capacity_per_world(env.mj_model)[1],
+        "constraint_rows_per_world": env.rows_per_world,
     }
 
 
@@ -134,11 +142,10 @@ def measure_raw(task: str, sizes: list[int], raw_steps: int, impl: str) -> list[
     """The raw ceiling alone of a task's scene at each size (one process, one model)."""
     config = override(PRESETS["gpu"], task=task, **{"env.impl": impl})
     env = Env(get_task(task), config.env)
-    rows_per_world = capacity_per_world(env.mj_model)[1]
     rows = []
     for n in sizes:
         row = {"task": task, "scene": env.task.scene, "impl": impl, "num_envs": n}
-        row["constraint_rows_per_world"] = rows_per_world
+        row["constraint_rows_per_world"] = env.rows_per_world
         try:
             raw = raw_physics_steps_per_s(env, n, raw_steps)
         except Exception as e:  # e.g. out of memory at the largest size: keep the others

@@ -349,7 +349,8 @@ class Env:
         if task.assist is not None and not task.contact_pairs:
             raise ValueError(f"task {task.name!r} has an assist but reads no contact pairs")
         self.model = put_model(self.mj_model, config.impl)
-        self._contacts_per_world, self._rows_per_world = capacity_per_world(self.mj_model)
+        # what impl=warp allocates per world (impl=jax's own counts); benchmarks report them
+        self.contacts_per_world, self.rows_per_world = capacity_per_world(self.mj_model)
         self._templates: dict[int | None, mjx.Data] = {}
         rest = mujoco.MjData(self.mj_model)  # the mocap poses the scene file gives
         self._default_mocap = (
@@ -395,8 +396,8 @@ class Env:
                     else mjx.make_data(
                         self.mj_model,
                         impl="warp",
-                        naconmax=self._contacts_per_world * nworld,
-                        njmax=self._rows_per_world,
+                        naconmax=self.contacts_per_world * nworld,
+                        njmax=self.rows_per_world,
                     )
                 )
         return self._templates[nworld]

@@ -26,10 +26,7 @@ def run_main(monkeypatch, tmp_path, args: list[str], rows: list[dict]) -> dict:
 
 
 def test_a_raw_only_grid_trains_no_headline_and_merges_as_a_grid(monkeypatch, tmp_path):
-    def no_training(*args):
-        raise AssertionError("a raw-only grid must not train")
-
-    monkeypatch.setattr(throughput, "measure", no_training)
+    monkeypatch.setattr(throughput, "measure", lambda *a: pytest.fail("a raw-only grid trained"))
     args = ["--grid", "--tasks", "", "--raw-tasks", "wall_backflip", "--impls", "warp"]
     result = run_main(monkeypatch, tmp_path, args, [RAW])
     assert result["rows"] == [RAW] and "train_env_steps_per_s" not in result
